@@ -1,0 +1,75 @@
+"""The `glideback` command."""
+
+import argparse
+import math
+import sys
+from importlib.metadata import version
+
+from testbed.errors import InputError
+from testbed.units import FPS_PER_KT
+
+
+def _glide(args):
+    from testbed.closedloop import fly
+    from testbed.constraints import TouchdownLimits
+    from testbed.geodesy import Runway
+    from testbed.guidance import Approach
+    from testbed.sim import RLVSim
+    from testbed.vehicle import load_vehicle
+
+    runway = Runway()
+    vehicle = load_vehicle()
+    state0 = [args.h_ft, args.x_ft, args.y_ft, args.speed_kt * FPS_PER_KT,
+              math.radians(args.gamma_deg), math.radians(args.psi_deg)]
+    sim = RLVSim(state0, alpha0=math.radians(6.0), runway=runway,
+                 wind0=(args.wind_x_fps, args.wind_y_fps))
+    print(f"glide-back from h = {args.h_ft:.0f} ft, x = {args.x_ft:.0f} ft, y = {args.y_ft:.0f} ft, "
+          f"V = {args.speed_kt:.0f} kt, gamma = {args.gamma_deg:.1f} deg, psi = {args.psi_deg:.1f} deg, "
+          f"wind ({args.wind_x_fps:.1f}, {args.wind_y_fps:.1f}) ft/s; JSBSim at {1 / sim.dt:.0f} Hz, approach guidance")
+    flight = fly(sim, Approach.for_vehicle(vehicle, runway.elevation_ft), t_max_s=args.time_limit_s)
+    td = flight.touchdown
+    if td is None:
+        print(f"no touchdown within {args.time_limit_s:.0f} s")
+        return 1
+    print(f"touchdown at t = {td.t:.2f} s")
+    results = TouchdownLimits().check(td)
+    width = max(len(k) for k in results)
+    for name, (value, limit, ok) in results.items():
+        print(f"  {name:<{width}}  {value:>12}  {limit:<18} {'ok' if ok else 'VIOLATED'}")
+    landed = all(ok for _v, _l, ok in results.values())
+    print("landed within every constraint" if landed else "touchdown outside the constraints")
+    return 0 if landed else 1
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(
+        prog="glideback",
+        description="Safe glide-back landing envelopes for a reusable launch vehicle: "
+                    "HJI reachability, a safety controller, and JSBSim simulation.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version('glideback')}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    glide = sub.add_parser("glide", help="fly one straight-in JSBSim glide-back under the approach guidance and print its touchdown figures")
+    glide.add_argument("--h-ft", type=float, default=4000.0, help="initial height above the runway (main gear), ft")
+    glide.add_argument("--x-ft", type=float, default=-25000.0, help="initial distance along the runway axis, ft (negative: before the threshold)")
+    glide.add_argument("--y-ft", type=float, default=1500.0, help="initial cross-track offset, ft (positive: right)")
+    glide.add_argument("--speed-kt", type=float, default=250.0, help="initial airspeed, kt")
+    glide.add_argument("--gamma-deg", type=float, default=-9.0, help="initial flight-path angle, deg")
+    glide.add_argument("--psi-deg", type=float, default=-5.0, help="initial heading relative to the runway, deg")
+    glide.add_argument("--wind-x-fps", type=float, default=-10.0, help="steady wind along the runway, ft/s (negative: headwind)")
+    glide.add_argument("--wind-y-fps", type=float, default=5.0, help="steady crosswind, ft/s (positive: towards the right)")
+    glide.add_argument("--time-limit-s", type=float, default=600.0, help="give up after this simulated time, s")
+    glide.set_defaults(run=_glide)
+    return parser
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except InputError as exc:
+        print(f"glideback: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,166 @@
+"""The 6-state point-mass glider model (flat earth, zero thrust), with the corrected
+equations of the paper (ERRATA.md):
+
+    h'     = V sin(gamma)
+    x'     = V cos(gamma) cos(psi) + W_x
+    y'     = V cos(gamma) sin(psi) + W_y
+    V'     = -D/m - g sin(gamma)
+    gamma' = (L/m cos(mu) - g cos(gamma)) / V
+    psi'   = L/m sin(mu) / (V cos(gamma))
+
+State (h, x, y, V, gamma, psi) in ft, ft, ft, ft/s, rad, rad: h is the height above the
+runway, x and y ground positions in the runway frame; V, gamma and psi are air-relative
+(airspeed, air-path angle, heading of the air-relative velocity from +x towards +y).
+Controls: angle of attack alpha and wind-axis bank mu (rad; positive bank turns right,
+raising psi). Wind (W_x, W_y) in ft/s in the runway frame, the direction the air moves
+towards; no vertical wind. The wind-gradient terms that altitude-varying wind adds to V'
+and gamma' are dropped, as in the paper. L = q S C_L(alpha, M), D = q S C_D(alpha, M),
+q = rho V^2 / 2, M = V / a; rho, a and g are taken at h + runway elevation (above sea
+level). Valid for V > 0 and |gamma| < 90 deg.
+
+The kernels take a `PointMassParams` (a named tuple of floats and arrays, built once by
+`make_params`) so that other compiled code, such as the reachability Hamiltonians, can
+call them directly.
+"""
+
+import math
+from typing import NamedTuple
+
+import numba as nb
+import numpy as np
+
+from testbed.aero import coefficients
+from testbed.atmosphere import (density_speed_of_sound, exponential_density_speed_of_sound,
+                                gravity_fps2)
+from testbed.errors import InputError
+
+ATMOSPHERES = {"us1976": 0, "exponential": 1}
+
+
+class PointMassParams(NamedTuple):
+    """S_over_m: reference area over mass (ft^2/slug); aero tables as in Vehicle;
+    runway_elevation_ft: runway height above sea level (ft); atmosphere: a value of
+    ATMOSPHERES."""
+
+    S_over_m: float
+    alpha_bp_deg: np.ndarray
+    mach_bp: np.ndarray
+    CL: np.ndarray
+    CD: np.ndarray
+    runway_elevation_ft: float
+    atmosphere: int
+
+
+def make_params(vehicle, runway_elevation_ft=0.0, atmosphere="us1976") -> PointMassParams:
+    """Parameters of the point-mass model of `vehicle` (a testbed.vehicle.Vehicle) over a
+    runway at runway_elevation_ft (ft above sea level), with the "us1976" standard
+    atmosphere or the paper's "exponential" density fit."""
+    if atmosphere not in ATMOSPHERES:
+        raise InputError(f"atmosphere is {atmosphere!r}, expected one of {sorted(ATMOSPHERES)}")
+    if not math.isfinite(runway_elevation_ft):
+        raise InputError(f"runway_elevation_ft is {runway_elevation_ft}, expected a finite number")
+    return PointMassParams(
+        S_over_m=vehicle.S_ft2 / vehicle.mass_slug,
+        alpha_bp_deg=np.ascontiguousarray(vehicle.alpha_bp_deg, dtype=np.float64),
+        mach_bp=np.ascontiguousarray(vehicle.mach_bp, dtype=np.float64),
+        CL=np.ascontiguousarray(vehicle.CL, dtype=np.float64),
+        CD=np.ascontiguousarray(vehicle.CD, dtype=np.float64),
+        runway_elevation_ft=float(runway_elevation_ft),
+        atmosphere=ATMOSPHERES[atmosphere],
+    )
+
+
+@nb.njit(cache=True)
+def lift_drag_gravity(p, h, V, alpha):
+    """(L/m, D/m, g), all in ft/s^2, at height h (ft above the runway), airspeed V (ft/s)
+    and angle of attack alpha (rad)."""
+    h_msl = h + p.runway_elevation_ft
+    if p.atmosphere == 0:
+        rho, a = density_speed_of_sound(h_msl)
+    else:
+        rho, a = exponential_density_speed_of_sound(h_msl)
+    cl, cd = coefficients(alpha, V / a, p.alpha_bp_deg, p.mach_bp, p.CL, p.CD)
+    q_s_over_m = 0.5 * rho * V * V * p.S_over_m
+    return q_s_over_m * cl, q_s_over_m * cd, gravity_fps2(h_msl)
+
+
+@nb.njit(cache=True)
+def derivatives(p, h, V, gamma, psi, alpha, bank, wx, wy):
+    """(h', x', y', V', gamma', psi') in ft/s, ft/s, ft/s, ft/s^2, rad/s, rad/s. x and y
+    do not enter the dynamics, so they are not arguments. No allocation: for kernels."""
+    l_m, d_m, g = lift_drag_gravity(p, h, V, alpha)
+    sg, cg = math.sin(gamma), math.cos(gamma)
+    v_cg = V * cg
+    return (V * sg,
+            v_cg * math.cos(psi) + wx,
+            v_cg * math.sin(psi) + wy,
+            -d_m - g * sg,
+            (l_m * math.cos(bank) - g * cg) / V,
+            l_m * math.sin(bank) / v_cg)
+
+
+@nb.njit(cache=True)
+def rhs(p, state, alpha, bank, wx, wy):
+    """d(state)/dt as a new (6,) array, for state (h, x, y, V, gamma, psi)."""
+    out = np.empty(6)
+    out[0], out[1], out[2], out[3], out[4], out[5] = derivatives(
+        p, state[0], state[3], state[4], state[5], alpha, bank, wx, wy)
+    return out
+
+
+@nb.njit(cache=True, parallel=True)
+def rhs_batch(p, states, controls, winds):
+    """d(state)/dt for each row of states (n, 6), with per-row controls (n, 2) = (alpha,
+    bank) and winds (n, 2) = (W_x, W_y); returns (n, 6)."""
+    n = states.shape[0]
+    out = np.empty((n, 6))
+    for k in nb.prange(n):
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3], out[k, 4], out[k, 5] = derivatives(
+            p, states[k, 0], states[k, 3], states[k, 4], states[k, 5],
+            controls[k, 0], controls[k, 1], winds[k, 0], winds[k, 1])
+    return out
+
+
+@nb.njit(cache=True)
+def rk4_step(p, state, alpha, bank, wx, wy, dt):
+    """One classical Runge-Kutta step of dt seconds with controls and wind held."""
+    k1 = rhs(p, state, alpha, bank, wx, wy)
+    k2 = rhs(p, state + 0.5 * dt * k1, alpha, bank, wx, wy)
+    k3 = rhs(p, state + 0.5 * dt * k2, alpha, bank, wx, wy)
+    k4 = rhs(p, state + dt * k3, alpha, bank, wx, wy)
+    return state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@nb.njit(cache=True)
+def _rk4_constant(p, state0, alpha, bank, wx, wy, steps):
+    states = np.empty((steps.shape[0] + 1, 6))
+    states[0] = state0
+    for k in range(steps.shape[0]):
+        states[k + 1] = rk4_step(p, states[k], alpha, bank, wx, wy, steps[k])
+    return states
+
+
+def simulate(params, state0, controls, wind=(0.0, 0.0), dt=0.05, t_end=10.0):
+    """Fixed-step RK4 from state0 over [0, t_end] s in steps of dt s (the last one
+    shortened to end at t_end). controls is (alpha, bank) in rad, or a function
+    (t, state) -> (alpha, bank); wind is (W_x, W_y) in ft/s, or a function
+    (t, state) -> (W_x, W_y). Functions are sampled at the start of each step and held
+    over it. Returns (t (n+1,), states (n+1, 6))."""
+    if not (dt > 0.0 and t_end > 0.0):
+        raise ValueError(f"dt and t_end must be positive, got dt={dt}, t_end={t_end}")
+    n = math.ceil(t_end / dt - 1e-9)
+    t = np.minimum(np.arange(n + 1) * dt, t_end)
+    t[-1] = t_end
+    steps = np.diff(t)
+    state0 = np.asarray(state0, dtype=np.float64)
+    if not callable(controls) and not callable(wind):
+        return t, _rk4_constant(params, state0, float(controls[0]), float(controls[1]),
+                                float(wind[0]), float(wind[1]), steps)
+    states = np.empty((n + 1, 6))
+    states[0] = state0
+    for k in range(n):
+        alpha, bank = controls(t[k], states[k]) if callable(controls) else controls
+        wx, wy = wind(t[k], states[k]) if callable(wind) else wind
+        states[k + 1] = rk4_step(params, states[k], float(alpha), float(bank),
+                                 float(wx), float(wy), steps[k])
+    return t, states
