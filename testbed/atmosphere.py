@@ -30,7 +30,6 @@ G0_ISA_FPS2 = 9.80665 * FT_PER_M            # standard gravity used in the hydro
 GAMMA_AIR = 1.4
 EARTH_RADIUS_ISA_FT = 6356766.0 * FT_PER_M  # for geopotential altitude
 P_SL_PSF = 2116.228
-T_SL_R = 518.67
 
 # Layer bases: geopotential altitude (ft) and temperature (deg R), FGStandardAtmosphere's
 # table; the last layer extends upward.
@@ -46,8 +45,8 @@ def _layers():
     pressure = np.empty_like(LAYER_BASE_FT)
     pressure[0] = P_SL_PSF
     for b in range(LAYER_BASE_FT.size - 1):
-        pressure[b + 1] = _layer_pressure.py_func(pressure[b], LAYER_BASE_T_R[b], lapse[b],
-                                          LAYER_BASE_FT[b + 1] - LAYER_BASE_FT[b])
+        pressure[b + 1] = _layer_pressure.py_func(
+            pressure[b], LAYER_BASE_T_R[b], lapse[b], LAYER_BASE_FT[b + 1] - LAYER_BASE_FT[b])
     return lapse, pressure
 
 

@@ -34,7 +34,8 @@ from testbed.atmosphere import (density_speed_of_sound, exponential_density_spee
                                 gravity_fps2)
 from testbed.errors import InputError
 
-ATMOSPHERES = {"us1976": 0, "exponential": 1}
+US1976, EXPONENTIAL = 0, 1
+ATMOSPHERES = {"us1976": US1976, "exponential": EXPONENTIAL}
 
 
 class PointMassParams(NamedTuple):
@@ -75,7 +76,7 @@ def lift_drag_gravity(p, h, V, alpha):
     """(L/m, D/m, g), all in ft/s^2, at height h (ft above the runway), airspeed V (ft/s)
     and angle of attack alpha (rad)."""
     h_msl = h + p.runway_elevation_ft
-    if p.atmosphere == 0:
+    if p.atmosphere == US1976:
         rho, a = density_speed_of_sound(h_msl)
     else:
         rho, a = exponential_density_speed_of_sound(h_msl)
@@ -153,6 +154,8 @@ def simulate(params, state0, controls, wind=(0.0, 0.0), dt=0.05, t_end=10.0):
     t[-1] = t_end
     steps = np.diff(t)
     state0 = np.asarray(state0, dtype=np.float64)
+    if state0.shape != (6,):
+        raise ValueError(f"state0 must be (h, x, y, V, gamma, psi), got shape {state0.shape}")
     if not callable(controls) and not callable(wind):
         return t, _rk4_constant(params, state0, float(controls[0]), float(controls[1]),
                                 float(wind[0]), float(wind[1]), steps)

@@ -14,12 +14,12 @@ from testbed.atmosphere import density_speed_of_sound, gravity_fps2
 from testbed.errors import InputError
 from testbed.pointmass import (lift_drag_gravity, make_params, rhs, rhs_batch, rk4_step,
                                simulate)
+from testbed.units import RAD_PER_DEG as D2R
 from testbed.vehicle import default_vehicle_path, load_vehicle
 
 os.environ.setdefault("JSBSIM_DEBUG", "0")
 import jsbsim  # noqa: E402
 
-D2R = math.pi / 180.0
 VEHICLE = load_vehicle()
 P = make_params(VEHICLE)
 
@@ -100,7 +100,7 @@ def test_lift_and_drag_from_independent_numbers():
     h, i, j = 12000.0, 6, 1                     # alpha 10 deg, Mach 0.4
     rho, a = density_speed_of_sound(h)
     V = VEHICLE.mach_bp[j] * a
-    q_s_m = 0.5 * rho * V * V * VEHICLE.S_ft2 / (VEHICLE.weight_lbf / 32.174049)
+    q_s_m = 0.5 * rho * V * V * VEHICLE.S_ft2 / VEHICLE.mass_slug  # mass: test_vehicle
     l_m, d_m, g = lift_drag_gravity(P, h, V, VEHICLE.alpha_bp_deg[i] * D2R)
     assert l_m == pytest.approx(q_s_m * VEHICLE.CL[i, j], rel=1e-12)
     assert d_m == pytest.approx(q_s_m * VEHICLE.CD[i, j], rel=1e-12)
@@ -211,6 +211,8 @@ def test_energy_balance_along_a_trajectory():
     assert lost > 0.1 * energy[0]       # a real glide, not a trivial one
 
 
-def test_simulate_rejects_bad_steps():
+def test_simulate_rejects_bad_arguments():
     with pytest.raises(ValueError, match="dt and t_end must be positive"):
         simulate(P, S0, (0.1, 0.0), dt=0.0, t_end=1.0)
+    with pytest.raises(ValueError, match="got shape"):
+        simulate(P, S0[:3], (0.1, 0.0), dt=0.1, t_end=1.0)

@@ -1,0 +1,238 @@
+"""Scenario files: TOML with the unit in every key's name, validated on load.
+
+Every key is declared once in SCHEMA with its type, default, allowed range and meaning;
+`load(path)` rejects unknown keys (and unit-less spellings of known ones), wrong types and
+out-of-range values with an InputError naming the file, the key and what was expected,
+then converts everything to the project's internal units (ft, s, rad) once, here.
+`glideback scenario-keys` prints the schema (the reference for every key).
+"""
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from testbed.constraints import Cones, FlightDomain, TouchdownLimits
+from testbed.errors import InputError
+from testbed.geodesy import Runway
+from testbed.units import FPS_PER_KT, RAD_PER_DEG
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scenario key: its type ('float', 'int', 'bool', 'str', 'grid3', 'grid4',
+    'grid6'), default, closed range [lo, hi] for numbers or allowed values for strings,
+    and what it means."""
+
+    kind: str
+    default: object
+    allowed: tuple
+    doc: str
+
+
+def _f(default, lo, hi, doc):
+    return Key("float", default, (lo, hi), doc)
+
+
+SCHEMA = {
+    "": {
+        "name": Key("str", "", (), "a short name for the scenario (defaults to the file name)"),
+        "description": Key("str", "", (), "free text"),
+    },
+    "vehicle": {
+        "folder": Key("str", "aircraft/rlv", (), "JSBSim aircraft folder holding rlv.xml, relative to the project root or to the scenario file"),
+    },
+    "runway": {
+        "latitude_deg": _f(28.6150, -89.0, 89.0, "geodetic latitude of the threshold"),
+        "longitude_deg": _f(-80.6945, -180.0, 360.0, "longitude of the threshold"),
+        "elevation_ft": _f(10.0, -1500.0, 15000.0, "threshold elevation above the ellipsoid"),
+        "heading_deg": _f(150.0, -360.0, 360.0, "true heading of the landing direction"),
+    },
+    "wind": {
+        "profile": Key("str", "default", (), "'default' (the shipped table) or a CSV file with altitude_ft, mean_wx_fps, mean_wy_fps, sigma_wx_fps, sigma_wy_fps, relative to the scenario file"),
+        "bound_sigmas": _f(2.0, 0.0, 6.0, "the envelope's wind bound is mean +/- this many sigma at each altitude"),
+    },
+    "flight_domain": {
+        "min_altitude_ft": _f(0.0, 0.0, 0.0, "the runway: the domain's floor is h = 0"),
+        "max_altitude_ft": _f(35000.0, 500.0, 60000.0, "ceiling of the flight domain"),
+        "min_x_ft": _f(-10000.0, -200000.0, -200.0, "domain limit along the runway axis, before the threshold"),
+        "max_x_ft": _f(10000.0, 200.0, 200000.0, "domain limit along the runway axis, past the threshold"),
+        "max_abs_y_ft": _f(10000.0, 200.0, 200000.0, "cross-track half-width of the domain"),
+        "min_speed_kt": _f(150.0, 80.0, 400.0, "slowest airspeed allowed anywhere (stall margin)"),
+        "max_speed_kt": _f(300.0, 100.0, 500.0, "fastest airspeed allowed anywhere"),
+        "min_gamma_deg": _f(-60.0, -89.0, 0.0, "steepest descent allowed"),
+        "max_gamma_deg": _f(60.0, 0.0, 89.0, "steepest climb allowed"),
+    },
+    "controls": {
+        "min_alpha_deg": _f(0.0, -5.0, 25.0, "smallest angle of attack the guidance may command"),
+        "max_alpha_deg": _f(20.0, -5.0, 25.0, "largest angle of attack the guidance may command"),
+        "max_bank_deg": _f(60.0, 0.0, 80.0, "largest wind-axis bank, either side"),
+    },
+    "touchdown": {
+        "max_sink_fps": _f(20.0, 0.0, 100.0, "sink rate at touchdown, at most"),
+        "min_speed_kt": _f(150.0, 50.0, 400.0, "airspeed at touchdown, at least"),
+        "max_speed_kt": _f(220.0, 50.0, 400.0, "airspeed at touchdown, at most"),
+        "half_length_ft": _f(100.0, 1.0, 10000.0, "touchdown box: |x| at most"),
+        "half_width_ft": _f(100.0, 1.0, 10000.0, "touchdown box: |y| at most"),
+        "max_heading_deg": _f(10.0, 0.0, 180.0, "touchdown heading error |psi| at most"),
+    },
+    "cones": {
+        "sink_s": _f(5.0, 0.01, 1000.0, "sink-rate cone: sink <= max_sink + h / sink_s, so the allowed sink grows by 1 ft/s for every sink_s ft of height"),
+        "speed_ft_per_kt": _f(50.0, 0.01, 100000.0, "speed cone: V <= max touchdown speed + h / speed_ft_per_kt"),
+        "x_ft_per_ft": _f(6.0, 0.0, 100.0, "touchdown-box cone along x: |x| <= half_length + x_ft_per_ft * h"),
+        "y_ft_per_ft": _f(3.0, 0.0, 100.0, "touchdown-box cone across: |y| <= half_width + y_ft_per_ft * h"),
+        "heading_deg_per_ft": _f(0.05, 0.0, 10.0, "heading cone: |psi| <= max_heading + heading_deg_per_ft * h"),
+    },
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario in internal units. `raw` keeps the file's values (with their
+    units) for the record; `source` is the file."""
+
+    name: str
+    source: Path
+    vehicle_xml: Path
+    runway: Runway
+    wind_profile: str
+    wind_bound_sigmas: float
+    domain: FlightDomain
+    touchdown: TouchdownLimits
+    cones: Cones
+    raw: dict
+
+
+def _check_value(path, where, key, spec, value):
+    label = f"{path}: [{where}] {key}" if where else f"{path}: {key}"
+    if spec.kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(f"{label}: expected a number, got {type(value).__name__} {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise InputError(f"{label}: expected a finite number, got {value}")
+    elif spec.kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError(f"{label}: expected an integer, got {type(value).__name__} {value!r}")
+    elif spec.kind == "bool":
+        if not isinstance(value, bool):
+            raise InputError(f"{label}: expected true or false, got {value!r}")
+    elif spec.kind == "str":
+        if not isinstance(value, str):
+            raise InputError(f"{label}: expected a string, got {type(value).__name__} {value!r}")
+        if spec.allowed and value not in spec.allowed:
+            raise InputError(f"{label}: expected one of {', '.join(map(repr, spec.allowed))}, got {value!r}")
+    if spec.kind in ("float", "int"):
+        lo, hi = spec.allowed
+        if not lo <= value <= hi:
+            raise InputError(f"{label}: expected a value in [{lo:g}, {hi:g}], got {value:g}")
+    return value
+
+
+def _unknown_key_message(path, where, key, known):
+    label = f"{path}: [{where}] {key}" if where else f"{path}: {key}"
+    with_units = [k for k in known if k.startswith(key + "_")]
+    if with_units:
+        return (f"{label}: the key has no unit; scenario keys carry their unit in the name "
+                f"(expected one of {', '.join(with_units)})")
+    return f"{label}: unknown key (expected one of {', '.join(sorted(known))})"
+
+
+def validate(data, path):
+    """The scenario dict with every key checked and every default filled in, keyed by
+    section ('' for top-level keys). Raises InputError on the first problem."""
+    out = {section: {} for section in SCHEMA}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            if key not in SCHEMA or key == "":
+                raise InputError(f"{path}: [{key}]: unknown section (expected one of "
+                                 f"{', '.join(s for s in SCHEMA if s)})")
+            section = SCHEMA[key]
+            for sub, subvalue in value.items():
+                if sub not in section:
+                    raise InputError(_unknown_key_message(path, key, sub, section))
+                out[key][sub] = _check_value(path, key, sub, section[sub], subvalue)
+        else:
+            if key not in SCHEMA[""]:
+                raise InputError(_unknown_key_message(path, "", key, SCHEMA[""]))
+            out[""][key] = _check_value(path, "", key, SCHEMA[""][key], value)
+    for section, keys in SCHEMA.items():
+        for key, spec in keys.items():
+            out[section].setdefault(key, spec.default)
+    return out
+
+
+def _ordered(path, section, lo_key, hi_key, values):
+    if not values[section][lo_key] < values[section][hi_key]:
+        raise InputError(f"{path}: [{section}] {lo_key} = {values[section][lo_key]:g} must be "
+                         f"below {hi_key} = {values[section][hi_key]:g}")
+
+
+def _resolve_vehicle(path, folder):
+    candidates = [Path(folder)] if Path(folder).is_absolute() else [path.parent / folder, PROJECT_ROOT / folder]
+    for c in candidates:
+        xml = c / "rlv.xml"
+        if xml.is_file():
+            return xml.resolve()
+    raise InputError(f"{path}: [vehicle] folder: no rlv.xml in {folder!r} (looked in "
+                     f"{', '.join(str(c) for c in candidates)})")
+
+
+def _resolve_wind(path, profile):
+    if profile == "default":
+        return "default"
+    csv = path.parent / profile
+    if not csv.is_file():
+        raise InputError(f"{path}: [wind] profile: wind file {str(csv)!r} not found "
+                         "(expected 'default' or a CSV path relative to the scenario file)")
+    return str(csv.resolve())
+
+
+def load(path):
+    """Read and validate a scenario file; returns a Scenario in internal units."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{path}: scenario file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read the scenario file: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    v = validate(data, path)
+    for section, lo, hi in [("flight_domain", "min_speed_kt", "max_speed_kt"),
+                            ("flight_domain", "min_gamma_deg", "max_gamma_deg"),
+                            ("controls", "min_alpha_deg", "max_alpha_deg"),
+                            ("touchdown", "min_speed_kt", "max_speed_kt")]:
+        _ordered(path, section, lo, hi, v)
+    d, t, c = v["flight_domain"], v["touchdown"], v["cones"]
+    if not (d["min_speed_kt"] <= t["min_speed_kt"] and t["max_speed_kt"] <= d["max_speed_kt"]):
+        raise InputError(f"{path}: [touchdown] speeds {t['min_speed_kt']:g}..{t['max_speed_kt']:g} kt must lie "
+                         f"inside [flight_domain] {d['min_speed_kt']:g}..{d['max_speed_kt']:g} kt")
+    domain = FlightDomain(
+        max_altitude_ft=d["max_altitude_ft"], min_x_ft=d["min_x_ft"], max_x_ft=d["max_x_ft"],
+        max_abs_y_ft=d["max_abs_y_ft"], min_speed_fps=d["min_speed_kt"] * FPS_PER_KT,
+        max_speed_fps=d["max_speed_kt"] * FPS_PER_KT, min_gamma_rad=d["min_gamma_deg"] * RAD_PER_DEG,
+        max_gamma_rad=d["max_gamma_deg"] * RAD_PER_DEG,
+        min_alpha_rad=v["controls"]["min_alpha_deg"] * RAD_PER_DEG,
+        max_alpha_rad=v["controls"]["max_alpha_deg"] * RAD_PER_DEG,
+        max_bank_rad=v["controls"]["max_bank_deg"] * RAD_PER_DEG)
+    touchdown = TouchdownLimits(
+        max_sink_fps=t["max_sink_fps"], min_speed_fps=t["min_speed_kt"] * FPS_PER_KT,
+        max_speed_fps=t["max_speed_kt"] * FPS_PER_KT, x_half_ft=t["half_length_ft"],
+        y_half_ft=t["half_width_ft"], psi_half_rad=t["max_heading_deg"] * RAD_PER_DEG)
+    cones = Cones(sink_s=c["sink_s"], speed_ft_per_fps=c["speed_ft_per_kt"] / FPS_PER_KT,
+                  x_ft_per_ft=c["x_ft_per_ft"], y_ft_per_ft=c["y_ft_per_ft"],
+                  heading_rad_per_ft=c["heading_deg_per_ft"] * RAD_PER_DEG)
+    r = v["runway"]
+    return Scenario(
+        name=v[""]["name"] or path.stem, source=path.resolve(),
+        vehicle_xml=_resolve_vehicle(path, v["vehicle"]["folder"]),
+        runway=Runway(r["latitude_deg"], r["longitude_deg"], r["elevation_ft"], r["heading_deg"]),
+        wind_profile=_resolve_wind(path, v["wind"]["profile"]),
+        wind_bound_sigmas=v["wind"]["bound_sigmas"], domain=domain, touchdown=touchdown,
+        cones=cones, raw=v)

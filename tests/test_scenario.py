@@ -1,0 +1,69 @@
+"""Scenario files: validated on load, errors name the file, the key and what was expected."""
+
+import math
+
+import pytest
+
+from testbed import scenario
+from testbed.errors import InputError
+from testbed.units import FPS_PER_KT
+
+
+def _write(tmp_path, text, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_defaults_are_the_papers_numbers(tmp_path):
+    s = scenario.load(_write(tmp_path, 'name = "t"\n'))
+    assert s.name == "t"
+    assert s.domain.max_altitude_ft == 35000.0
+    assert s.domain.min_speed_fps == pytest.approx(150 * FPS_PER_KT)
+    assert s.domain.max_speed_fps == pytest.approx(300 * FPS_PER_KT)
+    assert s.touchdown.max_sink_fps == 20.0
+    assert s.touchdown.max_speed_fps == pytest.approx(220 * FPS_PER_KT)
+    assert s.touchdown.psi_half_rad == pytest.approx(math.radians(10.0))
+    assert s.domain.max_alpha_rad == pytest.approx(math.radians(20.0))
+    assert s.domain.max_bank_rad == pytest.approx(math.radians(60.0))
+    assert s.vehicle_xml.name == "rlv.xml" and s.vehicle_xml.is_file()
+    assert s.wind_profile == "default" and s.wind_bound_sigmas == 2.0
+
+
+def test_units_are_converted_once(tmp_path):
+    s = scenario.load(_write(tmp_path, "[touchdown]\nmax_heading_deg = 5\nmax_speed_kt = 200\n[cones]\nheading_deg_per_ft = 0.1\n"))
+    assert s.touchdown.psi_half_rad == pytest.approx(math.radians(5.0))
+    assert s.touchdown.max_speed_fps == pytest.approx(200 * FPS_PER_KT)
+    assert s.cones.heading_rad_per_ft == pytest.approx(math.radians(0.1))
+    assert s.raw["touchdown"]["max_heading_deg"] == 5.0
+
+
+@pytest.mark.parametrize("text, match", [
+    ("[runway]\nlatitude_deg = 'north'\n", r"s\.toml: \[runway\] latitude_deg: expected a number, got str"),
+    ("[runway]\nlatitude = 28.0\n", r"\[runway\] latitude: the key has no unit.*latitude_deg"),
+    ("[runway]\nlattitude_deg = 28.0\n", r"\[runway\] lattitude_deg: unknown key \(expected one of"),
+    ("[runways]\nlatitude_deg = 28.0\n", r"\[runways\]: unknown section"),
+    ("[touchdown]\nmax_sink_fps = -1\n", r"\[touchdown\] max_sink_fps: expected a value in \[0, 100\], got -1"),
+    ("[touchdown]\nmax_sink_fps = true\n", r"max_sink_fps: expected a number, got bool"),
+    ("[touchdown]\nmax_sink_fps = nan\n", r"max_sink_fps: expected a finite number"),
+    ("[flight_domain]\nmin_speed_kt = 250\nmax_speed_kt = 200\n", r"min_speed_kt = 250 must be below max_speed_kt = 200"),
+    ("[touchdown]\nmax_speed_kt = 320\n", r"\[touchdown\] speeds 150\.\.320 kt must lie inside \[flight_domain\]"),
+    ("[wind]\nprofile = 'nowhere.csv'\n", r"\[wind\] profile: wind file .*nowhere\.csv' not found"),
+    ("[vehicle]\nfolder = 'no/such/folder'\n", r"\[vehicle\] folder: no rlv\.xml in 'no/such/folder'"),
+    ("name = \n", r"s\.toml: not valid TOML"),
+    ("speed = 3\n", r"s\.toml: speed: unknown key"),
+])
+def test_bad_scenarios_are_refused_with_the_file_key_and_expectation(tmp_path, text, match):
+    with pytest.raises(InputError, match=match):
+        scenario.load(_write(tmp_path, text))
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(InputError, match=r"nope\.toml: scenario file not found"):
+        scenario.load(tmp_path / "nope.toml")
+
+
+def test_wind_csv_is_relative_to_the_scenario(tmp_path):
+    (tmp_path / "w.csv").write_text("altitude_ft,mean_wx_fps,mean_wy_fps,sigma_wx_fps,sigma_wy_fps\n0,1,2,3,4\n1000,1,2,3,4\n")
+    s = scenario.load(_write(tmp_path, "[wind]\nprofile = 'w.csv'\n"))
+    assert s.wind_profile == str((tmp_path / "w.csv").resolve())
