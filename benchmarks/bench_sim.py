@@ -33,26 +33,16 @@ def _median_rate(fn, count, repeats):
     return statistics.median(rates)
 
 
-def bench_jsbsim_raw(steps, repeats):
-    """fdm.run() with fixed commands and nothing else: JSBSim's own stepping."""
+def bench_steps(steps, repeats, raw):
+    """Steps per second of a fresh flight: raw=True times fdm.run() alone (commands fixed,
+    nothing else: JSBSim's own stepping); raw=False times RLVSim.step() (the JSBSim step
+    plus reading the runway-frame state and the contacts every step)."""
     def run():
         sim = RLVSim(STATE0, alpha0=math.radians(6.0))
-        fdm = sim.fdm
+        step = sim.fdm.run if raw else sim.step
         t0 = time.perf_counter()
         for _ in range(steps):
-            fdm.run()
-        return time.perf_counter() - t0
-    run()
-    return statistics.median(steps / run() for _ in range(repeats))
-
-
-def bench_wrapper(steps, repeats):
-    """RLVSim.step(): JSBSim step plus reading the runway-frame state and contacts."""
-    def run():
-        sim = RLVSim(STATE0, alpha0=math.radians(6.0))
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            sim.step()
+            step()
         return time.perf_counter() - t0
     run()
     return statistics.median(steps / run() for _ in range(repeats))
@@ -94,8 +84,8 @@ def main():
     parser.add_argument("--steps", type=int, default=12000, help="JSBSim steps per repeat (12,000 = 100 s of flight)")
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    raw = bench_jsbsim_raw(args.steps, args.repeats)
-    wrapped = bench_wrapper(args.steps, args.repeats)
+    raw = bench_steps(args.steps, args.repeats, raw=True)
+    wrapped = bench_steps(args.steps, args.repeats, raw=False)
     single_numba, single_python, batch = bench_pointmass(2_000_000, 1_000_000, args.repeats)
     result = {
         "case": "sim",

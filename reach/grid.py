@@ -6,9 +6,14 @@ A non-periodic axis of ``n`` nodes spans ``[lo, hi]`` with both bounds as nodes,
 hj_reachability and helperOC. Units are whatever the system's state uses.
 """
 
+import numba as nb
 import numpy as np
 
 from reach import interpolation
+
+
+def _chunks(m):
+    return max(1, min(m, 4 * nb.get_num_threads()))
 
 
 class Grid:
@@ -83,7 +88,7 @@ class Grid:
         if x.ndim == 1:
             return interpolation.value(*args, self._check_point(x))
         out = np.empty(x.shape[0])
-        interpolation.value_many(*args, self._check_points(x), out)
+        interpolation.value_many(*args, self._check_points(x), out, _chunks(len(out)))
         return out
 
     def interpolate_gradient(self, values, x):
@@ -99,7 +104,7 @@ class Grid:
             interpolation.value_and_gradient(*args, self._check_point(x), out)
             return out
         out = np.empty((x.shape[0], self.ndim))
-        interpolation.gradient_many(*args, self._check_points(x), out)
+        interpolation.gradient_many(*args, self._check_points(x), out, _chunks(len(out)))
         return out
 
     def _check_values(self, values):
@@ -119,10 +124,6 @@ class Grid:
         return np.ascontiguousarray(x)
 
     # Identity -------------------------------------------------------------------------------------
-    def to_dict(self):
-        return {"lo": self.lo.tolist(), "hi": self.hi.tolist(), "shape": list(self.shape),
-                "periodic": [k for k, p in enumerate(self.periodic) if p]}
-
     def __eq__(self, other):
         return (isinstance(other, Grid) and self.shape == other.shape and self.periodic == other.periodic
                 and np.array_equal(self.lo, other.lo) and np.array_equal(self.hi, other.hi))

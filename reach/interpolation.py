@@ -103,10 +103,9 @@ def value_and_gradient(v, shape, strides, lo, dx, periodic, x, grad):
 
 
 @nb.njit(parallel=True, **_JIT)
-def value_many(v, shape, strides, lo, dx, periodic, xs, out):
-    """Interpolated values at the rows of ``xs`` (m, ndim) into ``out`` (m,)."""
+def value_many(v, shape, strides, lo, dx, periodic, xs, out, nchunk):
+    """Interpolated values at the rows of ``xs`` (m, ndim) into ``out`` (m,), in ``nchunk`` parallel chunks."""
     m = xs.shape[0]
-    nchunk = min(m, 4 * nb.get_num_threads())
     for c in nb.prange(nchunk):
         frac = np.empty(shape.size)
         step = np.empty(shape.size, np.int64)
@@ -116,10 +115,9 @@ def value_many(v, shape, strides, lo, dx, periodic, xs, out):
 
 
 @nb.njit(parallel=True, **_JIT)
-def gradient_many(v, shape, strides, lo, dx, periodic, xs, out):
+def gradient_many(v, shape, strides, lo, dx, periodic, xs, out, nchunk):
     """Gradients of the interpolant at the rows of ``xs`` (m, ndim) into ``out`` (m, ndim)."""
     m = xs.shape[0]
-    nchunk = min(m, 4 * nb.get_num_threads())
     for c in nb.prange(nchunk):
         frac = np.empty(shape.size)
         step = np.empty(shape.size, np.int64)

@@ -7,7 +7,7 @@ Cody-Waite reduction by pi/2 in two parts, then the minimax polynomials of fdlib
 |x| < 1e5 (checked against numpy in the tests); for larger arguments use ``math``.
 """
 
-import math
+import numpy as np
 
 import numba as nb
 
@@ -23,15 +23,15 @@ _C = (4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.480158728947672
 @nb.njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
 def sincos(x):
     """``(sin(x), cos(x))`` without branches or library calls."""
-    k = math.floor(x * _TWO_OVER_PI + 0.5)
+    k = np.floor(x * _TWO_OVER_PI + 0.5)
     r = (x - k * _PIO2_1) - k * _PIO2_1T
     z = r * r
     s = r + r * z * (_S[0] + z * (_S[1] + z * (_S[2] + z * (_S[3] + z * (_S[4] + z * _S[5])))))
     c = 1.0 - 0.5 * z + z * z * (_C[0] + z * (_C[1] + z * (_C[2] + z * (_C[3] + z * (_C[4] + z * _C[5])))))
-    q = int(k) & 3
-    swap = (q & 1) == 1
+    q = k - 4.0 * np.floor(0.25 * k)  # quadrant 0..3, kept in floating point: an int() stops vectorisation
+    swap = q == 1.0 or q == 3.0
     sin_x = c if swap else s
     cos_x = s if swap else c
-    sin_x = -sin_x if (q & 2) == 2 else sin_x
-    cos_x = -cos_x if ((q + 1) & 2) == 2 else cos_x
+    sin_x = -sin_x if q >= 2.0 else sin_x
+    cos_x = -cos_x if (q == 1.0 or q == 2.0) else cos_x
     return sin_x, cos_x

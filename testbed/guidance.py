@@ -94,3 +94,36 @@ class Approach:
         cl = n_required * 2.0 / (rho * v * v * self.vehicle_S_over_W)
         alpha = alpha_for_lift_coefficient(cl, v / a, self.alpha_bp_deg, self.mach_bp, self.CL)
         return _clip(alpha, *ALPHA_BOX_RAD), bank
+
+
+@dataclass
+class Pilot:
+    """A careless pilot, the stress case: alpha and bank commands drawn uniformly from the
+    control box (rad) and held for random intervals, uniform in [min_hold_s, max_hold_s];
+    every draw comes from `rng` (a numpy Generator), so a run is reproducible."""
+
+    rng: object
+    alpha_range_rad: tuple = ALPHA_BOX_RAD
+    bank_range_rad: tuple = BANK_BOX_RAD
+    min_hold_s: float = 1.0
+    max_hold_s: float = 8.0
+    _until_s: float = -1.0
+    _command: tuple = (0.0, 0.0)
+
+    def __call__(self, sample):
+        if sample.t >= self._until_s:
+            self._command = (float(self.rng.uniform(*self.alpha_range_rad)),
+                             float(self.rng.uniform(*self.bank_range_rad)))
+            self._until_s = sample.t + float(self.rng.uniform(self.min_hold_s, self.max_hold_s))
+        return self._command
+
+
+@dataclass
+class Hold:
+    """Constant alpha and bank commands (rad)."""
+
+    alpha_rad: float
+    bank_rad: float = 0.0
+
+    def __call__(self, sample):
+        return self.alpha_rad, self.bank_rad

@@ -22,9 +22,9 @@ PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
 @dataclass(frozen=True)
 class Key:
-    """One scenario key: its type ('float', 'int', 'bool', 'str', 'grid3', 'grid4',
-    'grid6'), default, closed range [lo, hi] for numbers or allowed values for strings,
-    and what it means."""
+    """One scenario key: its type ('float', 'int', 'bool', 'str', or 'gridN': N point
+    counts), default, closed range [lo, hi] for numbers and point counts, or the allowed
+    values of a string (empty: any), and what it means."""
 
     kind: str
     default: object
@@ -78,6 +78,21 @@ SCHEMA = {
         "half_width_ft": _f(100.0, 1.0, 10000.0, "touchdown box: |y| at most"),
         "max_heading_deg": _f(10.0, 0.0, 180.0, "touchdown heading error |psi| at most"),
     },
+    "envelope": {
+        "formulation": Key("str", "reach-avoid", ("reach-avoid", "paper"), "'reach-avoid' (reach the touchdown set while staying in the flight domain, to convergence) or 'paper' (SUPMIN viability with the paper's horizons and 5 x 5 control grid)"),
+        "fast_grid": Key("grid3", [30, 30, 30], (8, 201), "points along (h, V, gamma) of the fast problem"),
+        "slow_grid": Key("grid4", [30, 30, 30, 30], (8, 121), "points along (h, x, y, psi) of the slow problem"),
+        "sixd_grid": Key("grid6", [], (6, 31), "points along (h, x, y, V, gamma, psi) of the direct 6D check; empty: no 6D"),
+        "sixd_max_altitude_ft": _f(3000.0, 500.0, 60000.0, "ceiling of the 6D check's domain (the decomposition covers the full domain)"),
+        "scheme": Key("str", "weno5", ("first_order", "eno2", "eno3", "weno5"), "upwind scheme of the fast and slow problems"),
+        "sixd_scheme": Key("str", "first_order", ("first_order", "eno2", "eno3", "weno5"), "upwind scheme of the 6D check"),
+        "cfl": _f(0.75, 0.05, 1.0, "CFL number"),
+        "fast_horizon_s": _f(6.0, 0.1, 600.0, "paper formulation: horizon of the fast problem"),
+        "slow_horizon_s": _f(20.0, 0.1, 3600.0, "paper formulation: horizon of the slow problem"),
+        "convergence_tolerance": _f(1e-3, 1e-7, 0.1, "reach-avoid: stop when the value changes by less than this over a window"),
+        "convergence_window_s": _f(5.0, 0.1, 600.0, "reach-avoid: the window of simulated time the change is measured over"),
+        "max_horizon_s": _f(1500.0, 1.0, 36000.0, "reach-avoid: give up converging after this much simulated time"),
+    },
     "cones": {
         "sink_s": _f(5.0, 0.01, 1000.0, "sink-rate cone: sink <= max_sink + h / sink_s, so the allowed sink grows by 1 ft/s for every sink_s ft of height"),
         "speed_ft_per_kt": _f(50.0, 0.01, 100000.0, "speed cone: V <= max touchdown speed + h / speed_ft_per_kt"),
@@ -102,6 +117,7 @@ class Scenario:
     domain: FlightDomain
     touchdown: TouchdownLimits
     cones: Cones
+    envelope: dict
     raw: dict
 
 
@@ -119,6 +135,19 @@ def _check_value(path, where, key, spec, value):
     elif spec.kind == "bool":
         if not isinstance(value, bool):
             raise InputError(f"{label}: expected true or false, got {value!r}")
+    elif spec.kind.startswith("grid"):
+        n = int(spec.kind[4:])
+        lo, hi = spec.allowed
+        if not isinstance(value, list) or any(isinstance(v, bool) or not isinstance(v, int) for v in value):
+            raise InputError(f"{label}: expected a list of {n} integers, got {value!r}")
+        if value and len(value) != n:
+            raise InputError(f"{label}: expected {n} grid sizes (one per axis), got {len(value)}")
+        for v in value:
+            if not lo <= v <= hi:
+                raise InputError(f"{label}: grid size {v} is outside [{lo}, {hi}] points per axis")
+        if not value and spec.default:
+            raise InputError(f"{label}: expected {n} grid sizes, got an empty list")
+        return list(value)
     elif spec.kind == "str":
         if not isinstance(value, str):
             raise InputError(f"{label}: expected a string, got {type(value).__name__} {value!r}")
@@ -235,4 +264,4 @@ def load(path):
         runway=Runway(r["latitude_deg"], r["longitude_deg"], r["elevation_ft"], r["heading_deg"]),
         wind_profile=_resolve_wind(path, v["wind"]["profile"]),
         wind_bound_sigmas=v["wind"]["bound_sigmas"], domain=domain, touchdown=touchdown,
-        cones=cones, raw=v)
+        cones=cones, envelope=dict(v["envelope"]), raw=v)

@@ -1,0 +1,469 @@
+"""The RLV's reachability problems as `reach` systems: fast (h, V, gamma), slow
+(h, x, y, psi) and the full 6D model, all from the point-mass equations of ERRATA.md.
+
+Structure exploited (ARCHITECTURE.md, "Known hard parts"):
+- Bank enters through cos(mu) and sin(mu) of one angle: its optimum is closed-form. In
+  the fast problem only cos(mu) appears (the best cos(mu) is 1 or cos(mu_max), by the
+  sign of p_gamma L); in 6D the bank terms are (L/mV) R cos(mu - mu*), maximised over
+  |mu| <= mu_max in closed form.
+- For a fixed Mach number the aero tables are linear in alpha between breakpoints, so
+  p.f is piecewise linear in alpha and its optimum over [alpha_min, alpha_max] lies at a
+  breakpoint or an end: searching those few alphas is exact for the tabulated model.
+- Lift and drag per unit mass depend on (h, V) only: they are tabulated once per grid
+  node and per candidate alpha, so the Hamiltonians do no atmosphere or table work.
+- The wind is a box disturbance in x and y only: its worst case is closed-form.
+Below the runway (h < 0) and outside the flight domain (on the reach-avoid grids, which
+extend past both) the flight has ended, by touchdown or by failure: the Hamiltonians
+and dissipation bounds are 0 there, so those values stay terminal and the projection
+max(min(V, l), g) alone sets them.
+The Hamiltonians are evaluated at grid nodes (as the solver does); they find their node
+by rounding, so they must be called with the grid they were built for. Optimal controls
+are computed from the exact aero model at any state (for the safety controller).
+"""
+
+import math
+
+import numba as nb
+import numpy as np
+
+from reach.dynamics import System
+from testbed.aero import coefficients
+from testbed.atmosphere import density_speed_of_sound, exponential_density_speed_of_sound, gravity_fps2
+from testbed.pointmass import lift_drag_gravity
+
+_JIT = dict(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+LIVE_FAST, LIVE_SLOW, LIVE_SIXD = 13, 7, 11  # index of each system's live box in its params
+
+
+def candidate_alphas(alpha_bp_deg, alpha_min_rad, alpha_max_rad, paper_grid=0):
+    """The alphas (rad) the Hamiltonians search: the table breakpoints inside
+    [alpha_min, alpha_max] and both ends (exact for the tabulated model), or, with
+    paper_grid = n > 0, n evenly spaced values (the paper's 5 x 5 control grid)."""
+    if paper_grid:
+        return np.linspace(alpha_min_rad, alpha_max_rad, paper_grid)
+    bp = np.radians(np.asarray(alpha_bp_deg, float))
+    inner = bp[(bp > alpha_min_rad) & (bp < alpha_max_rad)]
+    return np.unique(np.concatenate([[alpha_min_rad], inner, [alpha_max_rad]]))
+
+
+def aero_node_tables(pm, h_nodes, v_nodes, alphas):
+    """L/m and D/m (ft/s^2), shape (n_h, n_V, n_alpha), and g (ft/s^2), shape (n_h,), at the
+    grid's (h, V) nodes for each candidate alpha; pm is a testbed.pointmass params tuple."""
+    n_h, n_v, n_a = len(h_nodes), len(v_nodes), len(alphas)
+    lift, drag, g = np.empty((n_h, n_v, n_a)), np.empty((n_h, n_v, n_a)), np.empty(n_h)
+    for i, h in enumerate(h_nodes):
+        for j, v in enumerate(v_nodes):
+            for k, a in enumerate(alphas):
+                lift[i, j, k], drag[i, j, k], g[i] = lift_drag_gravity(pm, float(h), float(v), float(a))
+    return lift, drag, g
+
+
+def aero_arrays(pm):
+    """The point-mass parameters as plain arrays for compiled system code: (alpha_bp_deg,
+    mach_bp, CL, CD, [S/m, runway elevation ft, atmosphere flag])."""
+    return (pm.alpha_bp_deg, pm.mach_bp, pm.CL, pm.CD,
+            np.array([pm.S_over_m, pm.runway_elevation_ft, float(pm.atmosphere)]))
+
+
+@nb.njit(**_JIT)
+def _exact_lift_drag_gravity(alpha_bp, mach_bp, cl_table, cd_table, consts, h, v, alpha):
+    """(L/m, D/m, g) in ft/s^2 from the aero arrays of `aero_arrays`."""
+    h_msl = h + consts[1]
+    if consts[2] == 0.0:
+        rho, a = density_speed_of_sound(h_msl)
+    else:
+        rho, a = exponential_density_speed_of_sound(h_msl)
+    cl, cd = coefficients(alpha, v / a, alpha_bp, mach_bp, cl_table, cd_table)
+    q_s_over_m = 0.5 * rho * v * v * consts[0]
+    return q_s_over_m * cl, q_s_over_m * cd, gravity_fps2(h_msl)
+
+
+@nb.njit(**_JIT)
+def _ended(x, live):
+    """True where the flight has ended: below the runway or outside the flight domain
+    (live = [lo_0, hi_0, lo_1, hi_1, ...] per state axis, h's lo being the runway)."""
+    for k in range(x.shape[0]):
+        if x[k] < live[2 * k] or x[k] > live[2 * k + 1]:
+            return True
+    return False
+
+
+def live_box(grid, domain_lo, domain_hi):
+    """The `_ended` bounds: the flight domain per axis (periodic axes: the grid's span)."""
+    out = np.empty(2 * grid.ndim)
+    for k in range(grid.ndim):
+        out[2 * k], out[2 * k + 1] = (grid.lo[k] - 1.0, grid.hi[k] + 1.0) if grid.periodic[k] else (domain_lo[k], domain_hi[k])
+    return out
+
+
+@nb.njit(**_JIT)
+def _node(x, lo, step, n):
+    i = int(math.floor((x - lo) / step + 0.5))
+    return min(max(i, 0), n - 1)
+
+
+# ---------------------------------------------------------------------------------------------
+# Fast problem: state (h, V, gamma); controls (alpha, mu); no disturbance (W_h = 0).
+# params = (scalars, lift (n_h, n_V, n_a), drag (n_h, n_V, n_a), g (n_h,), alphas (n_a,),
+#           alpha_bp, mach_bp, CL, CD, consts, sin_gamma (n_g,), cos_gamma (n_g,),
+#           dissipation (n_h, n_V, n_g, 3))
+# scalars = [sign, h_lo, dh, n_h, V_lo, dV, n_V, cos_mu_max, mu_max, gamma_lo, dgamma, n_g]
+# ---------------------------------------------------------------------------------------------
+
+@nb.njit(**_JIT)
+def _fast_dynamics(x, u, d, params, out):
+    lm, dm, g = _exact_lift_drag_gravity(params[5], params[6], params[7], params[8], params[9], x[0], x[1], u[0])
+    sg, cg = math.sin(x[2]), math.cos(x[2])
+    out[0] = x[1] * sg
+    out[1] = -dm - g * sg
+    out[2] = (lm * math.cos(u[1]) - g * cg) / x[1]
+
+
+@nb.njit(**_JIT)
+def _fast_objective(p, v, sg, cg, lm, dm, g, cos_mu):
+    return p[0] * v * sg + p[1] * (-dm - g * sg) + p[2] * (lm * cos_mu - g * cg) / v
+
+
+@nb.njit(**_JIT)
+def _fast_hamiltonian(x, p, params):
+    if _ended(x, params[LIVE_FAST]):
+        return 0.0  # touchdown or failure: the flight has ended
+    s = params[0]
+    sign, cmax = s[0], s[7]
+    i = _node(x[0], s[1], s[2], int(s[3]))
+    j = _node(x[1], s[4], s[5], int(s[6]))
+    k = _node(x[2], s[9], s[10], int(s[11]))
+    lift, drag, g = params[1], params[2], params[3][i]
+    v, sg, cg = x[1], params[10][k], params[11][k]
+    # The control picks cos(mu) in [cos(mu_max), 1] to make sign * p_gamma * L cos(mu) largest
+    # (L >= 0 for alpha >= 0; a negative lift flips the choice).
+    up = sign * p[2] / v
+    best = -1e300
+    for a in range(lift.shape[2]):
+        lm = lift[i, j, a]
+        turn = lm * up
+        value = -sign * p[1] * drag[i, j, a] + (turn if turn >= 0.0 else turn * cmax)
+        if value > best:
+            best = value
+    return p[0] * v * sg - p[1] * g * sg - p[2] * g * cg / v + sign * best
+
+
+@nb.njit(**_JIT)
+def _fast_dissipation(x, params, k):
+    if _ended(x, params[LIVE_FAST]):
+        return 0.0
+    s = params[0]
+    i = _node(x[0], s[1], s[2], int(s[3]))
+    j = _node(x[1], s[4], s[5], int(s[6]))
+    m = _node(x[2], s[9], s[10], int(s[11]))
+    return params[12][i, j, m, k]
+
+
+def _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, cos_mu_max):
+    """max over the candidate controls of |f_k| at every (h, V, gamma) node, (n_h, n_V, n_g, 3)."""
+    v = v_nodes[None, :, None, None]
+    sg, cg = sin_g[None, None, :, None], cos_g[None, None, :, None]
+    gg = g[:, None, None, None]
+    lm, dm = lift[:, :, None, :], drag[:, :, None, :]
+    table = np.empty(lift.shape[:2] + (len(sin_g), 3))
+    table[..., 0] = np.abs(v[..., 0] * sg[..., 0]) * np.ones(lift.shape[:2] + (1,))
+    table[..., 1] = np.max(np.abs(-dm - gg * sg), axis=-1)
+    table[..., 2] = np.max(np.maximum(np.abs(lm - gg * cg), np.abs(lm * cos_mu_max - gg * cg)) / v, axis=-1)
+    return table
+
+
+@nb.njit(**_JIT)
+def _fast_optimal_control(x, p, params, out):
+    """Exact aero at any state: the candidate alpha and the bank maximising sign * p.f."""
+    s, alphas = params[0], params[4]
+    sign, cmax, mu_max = s[0], s[7], s[8]
+    v, sg, cg = x[1], math.sin(x[2]), math.cos(x[2])
+    best = -1e300
+    out[0], out[1] = alphas[0], 0.0
+    for k in range(alphas.shape[0]):
+        lm, dm, g = _exact_lift_drag_gravity(params[5], params[6], params[7], params[8], params[9], x[0], v, alphas[k])
+        level = sign * p[2] * lm >= 0.0
+        value = sign * _fast_objective(p, v, sg, cg, lm, dm, g, 1.0 if level else cmax)
+        if value > best:
+            best = value
+            out[0] = alphas[k]
+            out[1] = 0.0 if level else mu_max  # |mu| = mu_max; its side is the slow problem's choice
+    return
+
+
+@nb.njit(**_JIT)
+def _no_disturbance(x, p, params, out):
+    return
+
+
+class FastRLV(System):
+    """The fast subsystem (h, V, gamma) in ft, ft/s, rad, on a given grid (its h and V
+    nodes carry the aero tables); live (see live_box) bounds where the flight goes on,
+    the whole grid by default. control_mode "max" for the viability (SUPMIN) form,
+    "min" for reach-avoid (the control drives the value down into the target).
+    paper_grid = 5 searches the paper's 5 alphas; 0 the exact breakpoint set."""
+
+    def __init__(self, pm, grid, alpha_range_rad, mu_max_rad, control_mode="max", paper_grid=0, live=None):
+        live = live_box(grid, grid.lo, grid.hi) if live is None else np.asarray(live, float)
+        alphas = candidate_alphas(pm.alpha_bp_deg, *alpha_range_rad, paper_grid=paper_grid)
+        h_nodes, v_nodes, g_nodes = grid.coordinate_vectors
+        lift, drag, g = aero_node_tables(pm, h_nodes, v_nodes, alphas)
+        sin_g, cos_g = np.sin(g_nodes), np.cos(g_nodes)
+        diss = _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, math.cos(mu_max_rad))
+        sign = 1.0 if control_mode == "max" else -1.0
+        scalars = np.array([sign, grid.lo[0], grid.spacing[0], grid.shape[0], grid.lo[1],
+                            grid.spacing[1], grid.shape[1], math.cos(mu_max_rad), mu_max_rad,
+                            grid.lo[2], grid.spacing[2], grid.shape[2]])
+        super().__init__(
+            name="rlv-fast", ndim=3, n_controls=2, n_disturbances=0, control_mode=control_mode,
+            params=(scalars, lift, drag, g, alphas) + aero_arrays(pm) + (sin_g, cos_g, diss, live),
+            parameters=dict(alphas_rad=alphas.tolist(), mu_max_rad=float(mu_max_rad),
+                            paper_grid=int(paper_grid)),
+            dynamics=_fast_dynamics, hamiltonian=_fast_hamiltonian,
+            optimal_control=_fast_optimal_control, optimal_disturbance=_no_disturbance,
+            dissipation=_fast_dissipation)
+
+
+# ---------------------------------------------------------------------------------------------
+# Slow problem: state (h, x, y, psi); pseudo-controls (V, gamma) from the fast safe set at
+# each altitude node, with the turn they allow; disturbance (W_x, W_y) in a box per altitude.
+# params = (scalars, combo_v (n_h, m), combo_gamma (n_h, m), combo_turn (n_h, m),
+#           n_combos (n_h,), wind (n_h, 4) = [wx_lo, wx_hi, wy_lo, wy_hi], diss (n_h, 4))
+# scalars = [sign, h_lo, dh, n_h]
+# combo_turn is the largest |psi_dot| (rad/s) the pseudo-control allows; the bank's side
+# is closed-form (the sign of p_psi), so it multiplies |p_psi|.
+# ---------------------------------------------------------------------------------------------
+
+@nb.njit(**_JIT)
+def _slow_dynamics(x, u, d, params, out):
+    """u = (V ft/s, gamma rad, psi_dot rad/s) as the pseudo-control; d = (W_x, W_y) ft/s."""
+    v, gamma = u[0], u[1]
+    out[0] = v * math.sin(gamma)
+    out[1] = v * math.cos(gamma) * math.cos(x[3]) + d[0]
+    out[2] = v * math.cos(gamma) * math.sin(x[3]) + d[1]
+    out[3] = u[2]
+
+
+@nb.njit(**_JIT)
+def _wind_term(sign, px, py, w):
+    """sign * min over the wind box of sign * (p_x W_x + p_y W_y): the disturbance plays
+    against the control."""
+    return sign * (min(sign * px * w[0], sign * px * w[1]) + min(sign * py * w[2], sign * py * w[3]))
+
+
+@nb.njit(**_JIT)
+def _slow_best(x, p, params):
+    s = params[0]
+    sign = s[0]
+    i = _node(x[0], s[1], s[2], int(s[3]))
+    cv, cgam, cturn = params[1], params[2], params[3]
+    horizontal = p[1] * math.cos(x[3]) + p[2] * math.sin(x[3])
+    turn = abs(p[3])
+    best, arg = -1e300, 0
+    for c in range(int(params[4][i])):
+        v, gam = cv[i, c], cgam[i, c]
+        value = sign * v * (p[0] * math.sin(gam) + math.cos(gam) * horizontal) + turn * cturn[i, c]
+        if value > best:
+            best, arg = value, c
+    return i, best, arg
+
+
+@nb.njit(**_JIT)
+def _slow_hamiltonian(x, p, params):
+    if _ended(x, params[LIVE_SLOW]):
+        return 0.0  # touchdown or failure: the flight has ended
+    i, best, _arg = _slow_best(x, p, params)
+    sign = params[0][0]
+    return sign * best + _wind_term(sign, p[1], p[2], params[5][i])
+
+
+@nb.njit(**_JIT)
+def _slow_optimal_control(x, p, params, out):
+    i, _best, c = _slow_best(x, p, params)
+    sign = params[0][0]
+    out[0] = params[1][i, c]
+    out[1] = params[2][i, c]
+    out[2] = sign * math.copysign(params[3][i, c], p[3])
+
+
+@nb.njit(**_JIT)
+def _worst_wind(x, p, params, out):
+    """The wind box corner playing against the control, for the slow and 6D systems (both
+    keep [sign, h_lo, dh, n_h] first in params[0] and the wind box (n_h, 4) in params[5])."""
+    sign = params[0][0]
+    w = params[5][_node(x[0], params[0][1], params[0][2], int(params[0][3]))]
+    out[0] = w[0] if sign * p[1] > 0.0 else w[1]
+    out[1] = w[2] if sign * p[2] > 0.0 else w[3]
+
+
+@nb.njit(**_JIT)
+def _slow_dissipation(x, params, k):
+    if _ended(x, params[LIVE_SLOW]):
+        return 0.0
+    s = params[0]
+    i = _node(x[0], s[1], s[2], int(s[3]))
+    return params[6][i, k]
+
+
+def turn_rate_bound(lift_max, v, gamma, g, mu_max_rad, quasi_steady):
+    """Largest |psi_dot| (rad/s). quasi_steady: a coordinated turn holding gamma (lift
+    L = m g cos(gamma) / cos(mu), capped by the largest lift available), g tan(mu) / V;
+    otherwise the paper's L(alpha_max) sin(mu_max) / (m V cos(gamma))."""
+    if quasi_steady:
+        cos_needed = np.clip(g * np.cos(gamma) / np.maximum(lift_max, 1e-9), 0.0, 1.0)
+        mu = np.minimum(mu_max_rad, np.arccos(cos_needed))
+        return g * np.tan(mu) / v
+    return lift_max * math.sin(mu_max_rad) / (v * np.cos(gamma))
+
+
+class SlowRLV(System):
+    """The slow subsystem (h, x, y, psi) in ft, ft, ft, rad with psi periodic. combos is a
+    list over the grid's h nodes of (V (ft/s), gamma (rad), turn bound (rad/s)) arrays of
+    admissible pseudo-controls; wind_box (n_h, 4) the wind bound at each h node (ft/s)."""
+
+    def __init__(self, grid, combos, wind_box, control_mode="max", description="", live=None):
+        live = live_box(grid, grid.lo, grid.hi) if live is None else np.asarray(live, float)
+        n_h = grid.shape[0]
+        if len(combos) != n_h or np.shape(wind_box) != (n_h, 4):
+            raise ValueError("combos and wind_box need one entry per h node")
+        m = max(1, max(len(c[0]) for c in combos))
+        cv, cg, ct = np.zeros((n_h, m)), np.zeros((n_h, m)), np.zeros((n_h, m))
+        count = np.zeros(n_h)
+        diss = np.zeros((n_h, 4))
+        wind_box = np.asarray(wind_box, float)
+        for i, (v, gam, turn) in enumerate(combos):
+            n = len(v)
+            cv[i, :n], cg[i, :n], ct[i, :n], count[i] = v, gam, turn, n
+            if n:
+                wx, wy = np.max(np.abs(wind_box[i, :2])), np.max(np.abs(wind_box[i, 2:]))
+                diss[i] = [np.max(np.abs(v * np.sin(gam))), np.max(v * np.cos(gam)) + wx,
+                           np.max(v * np.cos(gam)) + wy, np.max(turn)]
+        sign = 1.0 if control_mode == "max" else -1.0
+        scalars = np.array([sign, grid.lo[0], grid.spacing[0], n_h])
+        super().__init__(
+            name="rlv-slow", ndim=4, n_controls=3, n_disturbances=2, control_mode=control_mode,
+            params=(scalars, cv, cg, ct, count, wind_box, diss, live),
+            parameters=dict(combos_per_altitude=count.astype(int).tolist(), description=description),
+            dynamics=_slow_dynamics, hamiltonian=_slow_hamiltonian,
+            optimal_control=_slow_optimal_control, optimal_disturbance=_worst_wind,
+            dissipation=_slow_dissipation)
+
+
+# ---------------------------------------------------------------------------------------------
+# Direct 6D: state (h, x, y, V, gamma, psi); controls (alpha, mu); disturbance (W_x, W_y).
+# params = (scalars, lift (n_h, n_V, n_a), drag, g (n_h,), alphas, wind (n_h, 4),
+#           alpha_bp, mach_bp, CL, CD, consts)
+# scalars = [sign, h_lo, dh, n_h, V_lo, dV, n_V, mu_max, cos_mu_max, sin_mu_max, tan_mu_max]
+# ---------------------------------------------------------------------------------------------
+
+@nb.njit(**_JIT)
+def _sixd_dynamics(x, u, d, params, out):
+    lm, dm, g = _exact_lift_drag_gravity(params[6], params[7], params[8], params[9], params[10], x[0], x[3], u[0])
+    sg, cg = math.sin(x[4]), math.cos(x[4])
+    v = x[3]
+    out[0] = v * sg
+    out[1] = v * cg * math.cos(x[5]) + d[0]
+    out[2] = v * cg * math.sin(x[5]) + d[1]
+    out[3] = -dm - g * sg
+    out[4] = (lm * math.cos(u[1]) - g * cg) / v
+    out[5] = lm * math.sin(u[1]) / (v * cg)
+
+
+@nb.njit(**_JIT)
+def _bank_best(a, b, cmax, smax, tmax):
+    """max over |mu| <= mu_max of a cos(mu) + b sin(mu), and the maximising mu (rad)."""
+    if a > 0.0 and abs(b) <= a * tmax:
+        return math.sqrt(a * a + b * b), math.atan2(b, a)
+    mu = math.copysign(math.acos(cmax), b) if b != 0.0 else math.acos(cmax)
+    return a * cmax + abs(b) * smax, mu
+
+
+@nb.njit(**_JIT)
+def _sixd_best(x, p, params):
+    s = params[0]
+    sign, cmax, smax, tmax = s[0], s[8], s[9], s[10]
+    i = _node(x[0], s[1], s[2], int(s[3]))
+    j = _node(x[3], s[4], s[5], int(s[6]))
+    lift, drag, g = params[1], params[2], params[3][i]
+    v = x[3]
+    sg, cg = math.sin(x[4]), math.cos(x[4])
+    a, b = sign * p[4] / v, sign * p[5] / (v * cg)
+    up, mu_up = _bank_best(a, b, cmax, smax, tmax)          # for L > 0
+    down, mu_down = _bank_best(-a, -b, cmax, smax, tmax)    # for L < 0: L * min = -|L| * max(-.)
+    best, arg = -1e300, 0
+    for k in range(lift.shape[2]):
+        lm = lift[i, j, k]
+        value = -sign * p[3] * drag[i, j, k] + (lm * up if lm >= 0.0 else -lm * down)
+        if value > best:
+            best, arg = value, k
+    mu = mu_up if lift[i, j, arg] >= 0.0 else mu_down
+    rest = (p[0] * v * sg + p[1] * v * cg * math.cos(x[5]) + p[2] * v * cg * math.sin(x[5])
+            - p[3] * g * sg - p[4] * g * cg / v)
+    return i, best, arg, mu, rest
+
+
+@nb.njit(**_JIT)
+def _sixd_hamiltonian(x, p, params):
+    if _ended(x, params[LIVE_SIXD]):
+        return 0.0  # touchdown or failure: the flight has ended
+    i, best, _arg, _mu, rest = _sixd_best(x, p, params)
+    sign = params[0][0]
+    return rest + sign * best + _wind_term(sign, p[1], p[2], params[5][i])
+
+
+@nb.njit(**_JIT)
+def _sixd_optimal_control(x, p, params, out):
+    """The grid-node optimum's alpha and bank (the Hamiltonian's own choice)."""
+    _i, _best, arg, mu, _rest = _sixd_best(x, p, params)
+    out[0] = params[4][arg]
+    out[1] = mu
+
+
+@nb.njit(**_JIT)
+def _sixd_dissipation(x, params, k):
+    if _ended(x, params[LIVE_SIXD]):
+        return 0.0
+    s = params[0]
+    i = _node(x[0], s[1], s[2], int(s[3]))
+    j = _node(x[3], s[4], s[5], int(s[6]))
+    v, sg, cg = x[3], math.sin(x[4]), math.cos(x[4])
+    if k == 0:
+        return abs(v * sg)
+    w = params[5][i]
+    if k == 1:
+        return v * cg * abs(math.cos(x[5])) + max(abs(w[0]), abs(w[1]))
+    if k == 2:
+        return v * cg * abs(math.sin(x[5])) + max(abs(w[2]), abs(w[3]))
+    lift, drag, g = params[1], params[2], params[3][i]
+    bound = 0.0
+    for a in range(lift.shape[2]):
+        lm = lift[i, j, a]
+        if k == 3:
+            bound = max(bound, abs(drag[i, j, a] + g * sg))
+        elif k == 4:
+            bound = max(bound, abs(lm - g * cg) / v, abs(lm * s[8] - g * cg) / v)
+        else:
+            bound = max(bound, abs(lm) * s[9] / (v * cg))
+    return bound
+
+
+class SixDRLV(System):
+    """The full point-mass model (h, x, y, V, gamma, psi) in ft, ft, ft, ft/s, rad, rad,
+    psi periodic, on a given grid; wind_box (n_h, 4) the wind bound at each h node."""
+
+    def __init__(self, pm, grid, alpha_range_rad, mu_max_rad, wind_box, control_mode="max", live=None):
+        live = live_box(grid, grid.lo, grid.hi) if live is None else np.asarray(live, float)
+        alphas = candidate_alphas(pm.alpha_bp_deg, *alpha_range_rad)
+        h_nodes, v_nodes = grid.coordinate_vectors[0], grid.coordinate_vectors[3]
+        lift, drag, g = aero_node_tables(pm, h_nodes, v_nodes, alphas)
+        sign = 1.0 if control_mode == "max" else -1.0
+        scalars = np.array([sign, grid.lo[0], grid.spacing[0], grid.shape[0], grid.lo[3], grid.spacing[3],
+                            grid.shape[3], mu_max_rad, math.cos(mu_max_rad), math.sin(mu_max_rad),
+                            math.tan(mu_max_rad)])
+        super().__init__(
+            name="rlv-6d", ndim=6, n_controls=2, n_disturbances=2, control_mode=control_mode,
+            params=(scalars, lift, drag, g, alphas, np.asarray(wind_box, float)) + aero_arrays(pm) + (live,),
+            parameters=dict(alphas_rad=alphas.tolist(), mu_max_rad=float(mu_max_rad)),
+            dynamics=_sixd_dynamics, hamiltonian=_sixd_hamiltonian,
+            optimal_control=_sixd_optimal_control, optimal_disturbance=_worst_wind,
+            dissipation=_sixd_dissipation)

@@ -1,0 +1,106 @@
+"""The RLV Hamiltonians' closed forms against brute-force searches over the controls and
+winds, at grid nodes, using each system's own dynamics."""
+
+import math
+
+import numpy as np
+import pytest
+
+from reach.grid import Grid
+from testbed.pointmass import make_params
+from testbed.rlv_systems import FastRLV, SixDRLV, SlowRLV
+from testbed.units import FPS_PER_KT
+from testbed.vehicle import load_vehicle
+
+PM = make_params(load_vehicle(), runway_elevation_ft=10.0)
+ALPHA = (0.0, math.radians(20.0))
+MU = math.radians(60.0)
+RNG = np.random.default_rng(3)
+
+
+def _nodes(grid, count):
+    idx = [RNG.integers(0, n, count) for n in grid.shape]
+    return np.stack([grid.coordinate_vectors[k][idx[k]] for k in range(grid.ndim)], axis=1)
+
+
+def _brute(system, x, p, controls, disturbances):
+    sign = system.mode_sign
+    best = -np.inf
+    for u in controls:
+        worst = np.inf
+        for d in disturbances:
+            worst = min(worst, sign * float(p @ system(x, u, d)))
+        best = max(best, worst)
+    return sign * best
+
+
+@pytest.mark.parametrize("mode", ["max", "min"])
+def test_fast_hamiltonian_is_the_optimum_over_the_control_box(mode):
+    grid = Grid([0.0, 150 * FPS_PER_KT, -1.0], [35000.0, 300 * FPS_PER_KT, 1.0], (12, 10, 11))
+    system = FastRLV(PM, grid, ALPHA, MU, control_mode=mode)
+    alphas = system.params[4]
+    controls = [(a, m) for a in alphas for m in np.linspace(-MU, MU, 41)]
+    for x in _nodes(grid, 25):
+        p = RNG.normal(size=3) * [1e-3, 1e-2, 1.0]
+        h = system.hamiltonian(x, p, system.params)
+        assert h == pytest.approx(_brute(system, x, p, controls, [()]), rel=1e-9, abs=1e-12)
+        u = np.empty(2)
+        system.optimal_control(x, p, system.params, u)
+        assert sign_value(system, x, p, u) == pytest.approx(h, rel=1e-9, abs=1e-12)
+
+
+def sign_value(system, x, p, u, d=()):
+    return float(p @ system(x, u, d))
+
+
+@pytest.mark.parametrize("mode", ["max", "min"])
+def test_sixd_hamiltonian_closed_form_bank_and_worst_wind(mode):
+    grid = Grid([0.0, -1e4, -1e4, 150 * FPS_PER_KT, -1.0, -math.pi],
+                      [35000.0, 1e4, 1e4, 300 * FPS_PER_KT, 1.0, math.pi], (6, 5, 5, 6, 7, 8), periodic=(5,))
+    wind = np.tile([-20.0, 4.0, -3.0, 15.0], (6, 1))
+    system = SixDRLV(PM, grid, ALPHA, MU, wind, control_mode=mode)
+    alphas = system.params[4]
+    mus = np.linspace(-MU, MU, 401)
+    winds = [(wx, wy) for wx in (-20.0, 4.0) for wy in (-3.0, 15.0)]
+    for x in _nodes(grid, 20):
+        p = RNG.normal(size=6) * [1e-3, 1e-3, 1e-3, 1e-2, 1.0, 1.0]
+        h = system.hamiltonian(x, p, system.params)
+        controls = [(a, m) for a in alphas for m in mus]
+        brute = _brute(system, x, p, controls, winds)
+        # The bank is continuous: a 0.3 deg search step can only fall short of the optimum.
+        assert system.mode_sign * (h - brute) >= -1e-12
+        assert h == pytest.approx(brute, rel=1e-5, abs=1e-9)
+
+
+def test_slow_hamiltonian_searches_the_pseudo_controls_and_the_wind():
+    grid = Grid([0.0, -1e4, -1e4, -math.pi], [35000.0, 1e4, 1e4, math.pi], (5, 6, 6, 8), periodic=(3,))
+    combos = []
+    for i in range(5):
+        n = 3 + i
+        combos.append((RNG.uniform(260, 500, n), RNG.uniform(-0.6, 0.1, n), RNG.uniform(0.0, 0.3, n)))
+    wind = np.tile([-20.0, 4.0, -3.0, 15.0], (5, 1))
+    for mode in ("max", "min"):
+        system = SlowRLV(grid, combos, wind, control_mode=mode)
+        for x in _nodes(grid, 20):
+            i = int(round(x[0] / grid.spacing[0]))
+            v, gam, turn = combos[i]
+            controls = [(v[c], gam[c], t) for c in range(len(v)) for t in (-turn[c], 0.0, turn[c])]
+            winds = [(wx, wy) for wx in (-20.0, 4.0) for wy in (-3.0, 15.0)]
+            p = RNG.normal(size=4) * [1e-3, 1e-3, 1e-3, 1.0]
+            h = system.hamiltonian(x, p, system.params)
+            assert h == pytest.approx(_brute(system, x, p, controls, winds), rel=1e-9, abs=1e-12)
+            u, d = np.empty(3), np.empty(2)
+            system.optimal_control(x, p, system.params, u)
+            system.optimal_disturbance(x, p, system.params, d)
+            assert float(p @ system(x, u, d)) == pytest.approx(h, rel=1e-9, abs=1e-12)
+
+
+def test_dissipation_bounds_the_dynamics():
+    grid = Grid([0.0, 150 * FPS_PER_KT, -1.0], [35000.0, 300 * FPS_PER_KT, 1.0], (8, 8, 8))
+    system = FastRLV(PM, grid, ALPHA, MU)
+    for x in _nodes(grid, 30):
+        bounds = [system.dissipation(x, system.params, k) for k in range(3)]
+        for a in system.params[4]:
+            for m in np.linspace(-MU, MU, 9):
+                f = system(x, (a, m), ())
+                assert np.all(np.abs(f) <= np.array(bounds) * (1 + 1e-12) + 1e-12)
