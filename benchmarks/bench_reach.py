@@ -23,9 +23,11 @@ dependent FMA chain (4 cycles latency each).
 """
 
 import argparse
+import atexit
 import json
 import os
 import resource
+import shutil
 import statistics
 import sys
 import tempfile
@@ -47,6 +49,7 @@ def _parse():
 ARGS = _parse() if __name__ == "__main__" else None
 if ARGS is not None and not ARGS.warm_cache:
     os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="reach-bench-cache-")  # before numba is imported
+    atexit.register(shutil.rmtree, os.environ["NUMBA_CACHE_DIR"], ignore_errors=True)
 
 import numba as nb  # noqa: E402
 import numpy as np  # noqa: E402
@@ -108,7 +111,8 @@ def _air3d_reference(repeats):
     grid = hj.Grid.from_lattice_parameters_and_boundary_conditions(
         hj.sets.Box(np.array([-6., -10., 0.]), np.array([20., 10., 2 * np.pi])), (51, 40, 50), periodic_dims=2)
     values = jnp.linalg.norm(grid.states[..., :2], axis=-1) - 5
-    settings = hj.SolverSettings.with_accuracy("very_high", hamiltonian_postprocessor=hj.solver.backwards_reachable_tube)
+    settings = hj.SolverSettings.with_accuracy("very_high",
+                                               hamiltonian_postprocessor=hj.solver.backwards_reachable_tube)
     dynamics = hj.systems.Air3d()
     run = lambda: hj.step(settings, dynamics, grid, 0., values, -2.8, progress_bar=False).block_until_ready()  # noqa
     start = time.perf_counter()
@@ -121,11 +125,12 @@ def _air3d_reference(repeats):
         times.append(time.perf_counter() - start)
     step = jax.jit(lambda t, v: settings.time_integrator(settings, dynamics, grid, t, v, -2.8))
     t, v, steps = 0.0, values, 0  # count the steps with the same integrator (not timed)
-    while t > -2.8:
+    while t > np.float32(-2.8):  # hj keeps time in float32 and lands on float32(-2.8)
         t, v = step(t, v)
         t, steps = float(t), steps + 1
     from importlib.metadata import version
-    return dict(name=f"hj_reachability {version('hj-reachability')} (jax {jax.__version__}, CPU, float32)", seconds=statistics.median(times),
+    return dict(name=f"hj_reachability {version('hj-reachability')} (jax {jax.__version__}, CPU, float32)",
+                seconds=statistics.median(times), seconds_min=min(times),
                 compile_seconds=first - statistics.median(times), steps=steps, values=np.asarray(out))
 
 
@@ -168,8 +173,9 @@ def run_case(name, repeats, with_reference):
     result = dict(
         case=name, grid=list(c.grid.shape), points=c.grid.size, formulation=m["formulation"], scheme=m["scheme"],
         integrator=m["integrator"], precision=m["dtype"], cfl=m["cfl"], dissipation=m["dissipation"],
-        horizon=m["horizon"], converged=m["converged"], seconds=seconds, seconds_all=times,
-        compile_seconds=max(0.0, first - seconds), cache="warm" if os.environ.get("NUMBA_CACHE_DIR") is None else "cold",
+        horizon=m["horizon"], converged=m["converged"], seconds=seconds, seconds_min=min(times), seconds_all=times,
+        compile_seconds=max(0.0, first - seconds),
+        cache="warm" if os.environ.get("NUMBA_CACHE_DIR") is None else "cold",
         steps=m["steps"], point_updates_per_second=c.grid.size * m["steps"] / seconds,
         point_stage_updates_per_second=point_stages / seconds, peak_rss_mb=_peak_rss_mb(),
         solver_array_peak_in_values=round(array_peak, 3), threads=nb.get_num_threads(),
@@ -182,7 +188,8 @@ def run_case(name, repeats, with_reference):
         if ref is not None:
             mine = vf.values
             result["reference"] = dict(
-                name=ref["name"], seconds=ref["seconds"], compile_seconds=ref["compile_seconds"], steps=ref["steps"],
+                name=ref["name"], seconds=ref["seconds"], seconds_min=ref["seconds_min"],
+                compile_seconds=ref["compile_seconds"], steps=ref["steps"],
                 speedup=ref["seconds"] / seconds, max_abs_difference=float(np.abs(mine - ref["values"]).max()),
                 set_disagreements=int(((mine <= 0) != (ref["values"] <= 0)).sum()))
     return result
@@ -202,14 +209,18 @@ def main(args):
         r = run_case(name, args.repeats, not args.no_reference)
         results.append(r)
         line = (f"{name}: grid {r['grid']} {r['precision']} {r['scheme']}+{r['integrator']} cfl {r['cfl']}: "
-                f"{r['seconds']:.3f} s (median of {args.repeats}), compile {r['compile_seconds']:.1f} s ({r['cache']} cache), "
-                f"{r['steps']} steps to t = -{r['horizon']:.3f}, {r['point_updates_per_second'] / 1e6:.1f} M point updates/s, "
+                f"{r['seconds']:.3f} s (median of {args.repeats}; min {r['seconds_min']:.3f}), "
+                f"compile {r['compile_seconds']:.1f} s ({r['cache']} cache), "
+                f"{r['steps']} steps to t = -{r['horizon']:.3f}, "
+                f"{r['point_updates_per_second'] / 1e6:.1f} M point updates/s, "
                 f"{r['gflops']:.1f} GFLOP/s = {100 * r['fraction_of_peak']:.0f}% of {r['peak_gflops_fp32_fma']:.0f}, "
                 f"peak RSS {r['peak_rss_mb']:.0f} MB, solver arrays {r['solver_array_peak_in_values']} values")
         print(line)
         if "reference" in r:
             ref = r["reference"]
-            print(f"  reference {ref['name']}: {ref['seconds']:.3f} s, {ref['steps']} steps -> {ref['speedup']:.1f}x; "
+            print(f"  reference {ref['name']}: {ref['seconds']:.3f} s (min {ref['seconds_min']:.3f}), "
+                  f"{ref['steps']} steps -> "
+                  f"{ref['speedup']:.1f}x; "
                   f"max |dV| {ref['max_abs_difference']:.2e}, {ref['set_disagreements']} nodes on the other side of 0")
     if args.json:
         print(json.dumps(results))

@@ -21,11 +21,14 @@ __version__ = "0.1.0"
 
 import os as _os
 
-# numba's OpenMP threads spin while waiting by default; when another process occupies a core, a
-# spinning thread keeps the working one off it and each short parallel region costs a scheduler
-# slice (Air3D solves measured 20-40x slower). Sleeping waiters avoid that. Set before numba
-# launches its thread pool; an explicit setting in the environment wins.
-_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# numba's OpenMP threads (GNU libgomp) spin up to 300000 times while waiting. When another process
+# occupies a core, a spinning thread keeps the working one off it and each short parallel region
+# costs a scheduler slice (Air3D solves measured 20-40x slower); sleeping at once (PASSIVE) costs
+# ~0.35 ms per region to wake a thread on this VM (+40% on Air3D). A short spin keeps both close
+# to their best (Air3D, 2 cores: 0.94 s idle, 2.5 s next to a busy process, against 0.90 s and
+# 1.8 s at the two extremes). Applies if set before numba starts its threads; the environment wins.
+if "OMP_WAIT_POLICY" not in _os.environ:
+    _os.environ.setdefault("GOMP_SPINCOUNT", "1000")
 
 from reach.controller import SafetyFilter  # noqa: E402
 from reach.convergence import Convergence  # noqa: E402

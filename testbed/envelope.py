@@ -48,6 +48,7 @@ from testbed.constraints import l_fast, l_slow, wrap_angle
 from testbed.errors import InputError
 from testbed.pointmass import lift_drag_gravity, make_params
 from testbed.rlv_systems import FastRLV, SixDRLV, SlowRLV, candidate_alphas, turn_rate_bound
+from testbed.stretch import to_grid, to_physical
 from testbed.vehicle import load_vehicle
 from testbed.winds import load_profile
 
@@ -117,8 +118,20 @@ def _axis(lo, hi, n, pad_lo, pad_hi):
     return lo - pad_lo * step, hi + pad_hi * step
 
 
+def stretches(problem, names, reach_avoid):
+    """Stretch scale (ft, testbed.stretch) of each named axis: h from altitude_stretch_ft,
+    x and y from position_stretch_ft on reach-avoid grids; 0 for every other axis and for
+    the paper's grids."""
+    if not reach_avoid:
+        return tuple(0.0 for _ in names)
+    spec = problem.spec
+    scale = dict(h=spec["altitude_stretch_ft"], x=spec["position_stretch_ft"], y=spec["position_stretch_ft"])
+    return tuple(float(scale.get(name, 0.0)) for name in names)
+
+
 def _bounds(problem, names, shape, reach_avoid, ceiling_ft=None):
-    """Grid bounds for the named axes. The paper's grids lie exactly on the flight domain.
+    """Grid bounds (grid coordinates) for the named axes. The paper's grids lie exactly on
+    the flight domain.
     Reach-avoid grids extend PAD_CELLS cells past every constraint (below the runway and
     above the ceiling too), so that each constraint boundary is inside the grid and the
     flight has ended (frozen values, testbed.rlv_systems) on every edge: no extrapolated
@@ -128,27 +141,38 @@ def _bounds(problem, names, shape, reach_avoid, ceiling_ft=None):
                   y=(-d.max_abs_y_ft, d.max_abs_y_ft), V=(d.min_speed_fps, d.max_speed_fps),
                   gamma=(d.min_gamma_rad, d.max_gamma_rad))
     lo, hi = [], []
-    for name, n in zip(names, shape):
+    for name, n, s in zip(names, shape, stretches(problem, names, reach_avoid)):
         if name == "psi":
             lo.append(-math.pi), hi.append(math.pi)
             continue
-        a, b = ranges[name]
+        a, b = (float(to_grid(v, s)) for v in ranges[name])
         pad = PAD_CELLS if reach_avoid else 0
         a, b = _axis(a, b, n, pad, pad)
         lo.append(a), hi.append(b)
     return lo, hi
 
 
+def physical_mesh(grid, scales):
+    """The grid's open mesh in physical coordinates (testbed.stretch), one array per axis."""
+    return tuple(to_physical(m, s) for m, s in zip(grid.mesh(), scales))
+
+
+def _ground_spacing(grid, s_h):
+    """Physical height (ft) of the cell just above the runway."""
+    return float(to_physical(grid.spacing[0], s_h))
+
+
 def _live(problem, names, grid, reach_avoid, ceiling_ft=None):
-    """Where the flight goes on (testbed.rlv_systems.live_box): the flight domain, with the
-    runway as the floor; for the paper's grids, the whole grid."""
+    """Where the flight goes on (testbed.rlv_systems.live_box), in grid coordinates: the
+    flight domain, with the runway as the floor; for the paper's grids, the whole grid."""
     if not reach_avoid:
         return None
     d = problem.domain
     ranges = dict(h=(0.0, ceiling_ft or d.max_altitude_ft), x=(d.min_x_ft, d.max_x_ft), y=(-d.max_abs_y_ft, d.max_abs_y_ft),
                   V=(d.min_speed_fps, d.max_speed_fps), gamma=(d.min_gamma_rad, d.max_gamma_rad),
                   psi=(-np.inf, np.inf))
-    return np.array([b for name in names for b in ranges[name]])
+    return np.array([float(to_grid(b, s)) for name, s in zip(names, stretches(problem, names, True))
+                     for b in ranges[name]])
 
 
 def fast_grid(problem, reach_avoid):
@@ -222,13 +246,21 @@ class Envelope:
         self.fast, self.slow, self.sixd, self.meta = fast, slow, sixd, dict(meta)
         self._fast_sign = 1.0 if fast.metadata["set"] == "V >= 0" else -1.0
         self._slow_sign = 1.0 if slow.metadata["set"] == "V >= 0" else -1.0
-        self._fast_point = np.empty(3)
-        self._slow_point = np.empty(4)
+        stretch = self.meta.get("stretch_ft", {})
+        self._stretch = np.array([stretch.get("h", 0.0), stretch.get("x", 0.0), stretch.get("y", 0.0)])
+        self._fast_point, self._slow_point = np.empty(3), np.empty(4)
         self._grad3, self._grad4 = np.empty(3), np.empty(4)
 
     @property
     def formulation(self):
         return self.meta["formulation"]
+
+    def grid_state(self, state):
+        """States (..., 6) in the value functions' grid coordinates (h, x, y stretched)."""
+        g = np.array(state, dtype=np.float64)
+        for k in range(3):
+            g[..., k] = to_grid(g[..., k], self._stretch[k])
+        return g
 
     def margin(self, state, source="decomposition"):
         """How far inside (dimensionless, positive inside, NaN off the grids) for one state
@@ -237,15 +269,20 @@ class Envelope:
         if source == "6d":
             if self.sixd is None:
                 raise ValueError("this envelope has no 6D value function")
-            return -self.sixd.value(s)  # the 6D check is reach-avoid: inside is V <= 0
+            return -self.sixd.value(self.grid_state(s))  # the 6D check is reach-avoid: inside is V <= 0
         if s.ndim == 1:
-            self._fast_point[0], self._fast_point[1], self._fast_point[2] = s[0], s[3], s[4]
-            self._slow_point[0], self._slow_point[1], self._slow_point[2], self._slow_point[3] = s[0], s[1], s[2], s[5]
+            st = self._stretch
+            h = st[0] * math.asinh(s[0] / st[0]) if st[0] > 0 else s[0]
+            self._fast_point[0], self._fast_point[1], self._fast_point[2] = h, s[3], s[4]
+            self._slow_point[0], self._slow_point[3] = h, s[5]
+            self._slow_point[1] = st[1] * math.asinh(s[1] / st[1]) if st[1] > 0 else s[1]
+            self._slow_point[2] = st[2] * math.asinh(s[2] / st[2]) if st[2] > 0 else s[2]
             vf = self.fast.value_and_gradient(self._fast_point, self._grad3)
             vs = self.slow.value_and_gradient(self._slow_point, self._grad4)
             return min(self._fast_sign * vf, self._slow_sign * vs)
-        fast = self._fast_sign * self.fast.value(s[:, [0, 3, 4]])
-        slow = self._slow_sign * self.slow.value(s[:, [0, 1, 2, 5]])
+        g = self.grid_state(s)
+        fast = self._fast_sign * self.fast.value(g[:, [0, 3, 4]])
+        slow = self._slow_sign * self.slow.value(g[:, [0, 1, 2, 5]])
         return np.minimum(fast, slow)
 
     def inside(self, state, margin=0.0, source="decomposition"):
@@ -329,7 +366,7 @@ def _safe_mask(vf, points):
 
 
 def pseudo_controls(problem, fast_vf, h_nodes, reach_avoid):
-    """Per slow h node, the (V ft/s, gamma rad, turn bound rad/s) pseudo-controls drawn
+    """Per slow h node (grid coordinates, the fast grid's h stretch), the (V ft/s, gamma rad, turn bound rad/s) pseudo-controls drawn
     from the fast safe set: for every safe gamma of the fast grid, its lowest and highest
     safe V (the paper's rule); for reach-avoid also the safe V with the largest turn bound.
     The turn bound is the paper's L(alpha_max) sin(mu_max) / (m V cos gamma) for "paper"
@@ -342,9 +379,10 @@ def pseudo_controls(problem, fast_vf, h_nodes, reach_avoid):
     alphas = candidate_alphas(pm.alpha_bp_deg, d.min_alpha_rad, d.max_alpha_rad, paper_grid=0 if reach_avoid else 5)
     vv, gg = np.meshgrid(v_nodes, g_nodes, indexing="ij")
     combos = []
+    s_h = stretches(problem, ("h",), reach_avoid)[0]
     for h in h_nodes:
         hq = min(max(h, h_fast_lo), h_fast_hi)
-        h_aero = max(h, 0.0)
+        h_aero = max(float(to_physical(h, s_h)), 0.0)
         points = np.column_stack([np.full(vv.size, hq), vv.ravel(), gg.ravel()])
         safe = _safe_mask(fast_vf, points).reshape(vv.shape)
         lift_max = np.array([max(lift_drag_gravity(pm, h_aero, float(v), float(a))[0] for a in alphas) for v in v_nodes])
@@ -383,13 +421,15 @@ def compute(problem, progress=print):
     timings = {}
 
     grid = fast_grid(problem, reach_avoid)
+    scales = stretches(problem, ("h", "V", "gamma"), reach_avoid)
     fast_system = FastRLV(pm, grid, (d.min_alpha_rad, d.max_alpha_rad), d.max_bank_rad, control_mode=mode,
-                          paper_grid=0 if reach_avoid else 5, live=_live(problem, ("h", "V", "gamma"), grid, reach_avoid))
-    h, v, g = grid.mesh()
+                          paper_grid=0 if reach_avoid else 5, live=_live(problem, ("h", "V", "gamma"), grid, reach_avoid),
+                          stretch_h_ft=scales[0])
+    h, v, g = physical_mesh(grid, scales)
     started = time.perf_counter()
     progress(f"fast problem (h, V, gamma) on {grid.shape} ...")
     if reach_avoid:
-        dh = grid.spacing[0]
+        dh = _ground_spacing(grid, scales[0])
         target = _touchdown_fast(problem, h, v, g, dh)
         fast = reach.solve(fast_system, grid, grid.broadcast(-target), None, formulation="reach_avoid",
                            constraint=grid.broadcast(-_domain_fast(problem, h, v, g, target, d.max_altitude_ft, dh)),
@@ -402,18 +442,20 @@ def compute(problem, progress=print):
              f"{timings['fast_s']:.2f} s wall")
 
     grid = slow_grid(problem, reach_avoid)
+    scales = stretches(problem, ("h", "x", "y", "psi"), reach_avoid)
     h_nodes = grid.coordinate_vectors[0]
     started = time.perf_counter()
     combos = pseudo_controls(problem, fast, h_nodes, reach_avoid)
-    slow_system = SlowRLV(grid, combos, problem.wind_box(h_nodes), control_mode=mode,
+    slow_system = SlowRLV(grid, combos, problem.wind_box(to_physical(h_nodes, scales[0])), control_mode=mode,
+                          stretch_ft=scales[:3],
                           description="paper: safe V_lo/V_hi per safe gamma" if not reach_avoid else
                           "reach-avoid: safe V_lo/V_hi/max-turn per safe gamma",
                           live=_live(problem, ("h", "x", "y", "psi"), grid, reach_avoid))
-    h, x, y, p = grid.mesh()
+    h, x, y, p = physical_mesh(grid, scales)
     progress(f"slow problem (h, x, y, psi) on {grid.shape}, up to {max(len(c[0]) for c in combos)} "
              "pseudo-controls per altitude ...")
     if reach_avoid:
-        dh = grid.spacing[0]
+        dh = _ground_spacing(grid, scales[0])
         target = _touchdown_slow(problem, h, x, y, p, dh)
         slow = reach.solve(slow_system, grid, grid.broadcast(-target), None, formulation="reach_avoid",
                            constraint=grid.broadcast(-_domain_slow(problem, h, x, y, target, d.max_altitude_ft, dh)),
@@ -429,6 +471,7 @@ def compute(problem, progress=print):
     if spec["sixd_grid"]:
         sixd, timings["sixd_s"] = compute_sixd(problem, progress)
     meta = dict(format=FORMAT_VERSION, key=problem.key(), formulation=spec["formulation"],
+                stretch_ft=dict(zip(("h", "x", "y"), stretches(problem, ("h", "x", "y"), reach_avoid))),
                 code_version=code_version(), vehicle_sha256=problem.vehicle.sha256, spec=spec,
                 wind_bound_sigmas=problem.wind_bound_sigmas, timings=timings)
     return Envelope(fast, slow, sixd, meta)
@@ -438,14 +481,16 @@ def compute_sixd(problem, progress=print):
     """The direct 6D reach-avoid value function and its wall time (s)."""
     d = problem.domain
     grid = sixd_grid(problem)
+    scales = stretches(problem, ("h", "x", "y", "V", "gamma", "psi"), True)
     system = SixDRLV(problem.point_mass(), grid, (d.min_alpha_rad, d.max_alpha_rad), d.max_bank_rad,
-                     problem.wind_box(grid.coordinate_vectors[0]), control_mode="min",
+                     problem.wind_box(to_physical(grid.coordinate_vectors[0], scales[0])), control_mode="min",
+                     stretch_ft=scales[:3],
                      live=_live(problem, ("h", "x", "y", "V", "gamma", "psi"), grid, True,
                                 problem.spec["sixd_max_altitude_ft"]))
-    h, x, y, v, g, p = grid.mesh()
+    h, x, y, v, g, p = physical_mesh(grid, scales)
     progress(f"6D problem on {grid.shape} ({grid.size:,} points, {problem.spec['sixd_scheme']}) ...")
     started = time.perf_counter()
-    dh = grid.spacing[0]
+    dh = _ground_spacing(grid, scales[0])
     target = np.minimum(_touchdown_fast(problem, h, v, g, dh), _touchdown_slow(problem, h, x, y, p, dh))
     ceiling = problem.spec["sixd_max_altitude_ft"]
     constraint = np.minimum(_domain_fast(problem, h, v, g, target, ceiling, dh),

@@ -16,6 +16,9 @@ Below the runway (h < 0) and outside the flight domain (on the reach-avoid grids
 extend past both) the flight has ended, by touchdown or by failure: the Hamiltonians
 and dissipation bounds are 0 there, so those values stay terminal and the projection
 max(min(V, l), g) alone sets them.
+Grid coordinates may be stretched (testbed.stretch) along h (all systems) and x, y
+(slow, 6D): the systems then work in grid coordinates, dividing each stretched costate
+component by dq/dxi at its node, and their dynamics return d(xi)/dt.
 The Hamiltonians are evaluated at grid nodes (as the solver does); they find their node
 by rounding, so they must be called with the grid they were built for. Optimal controls
 are computed from the exact aero model at any state (for the safety controller).
@@ -30,6 +33,7 @@ from reach.dynamics import System
 from testbed.aero import coefficients
 from testbed.atmosphere import density_speed_of_sound, exponential_density_speed_of_sound, gravity_fps2
 from testbed.pointmass import lift_drag_gravity
+from testbed.stretch import jacobian, to_physical
 
 _JIT = dict(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
 LIVE_FAST, LIVE_SLOW, LIVE_SIXD = 13, 7, 11  # index of each system's live box in its params
@@ -97,6 +101,23 @@ def live_box(grid, domain_lo, domain_hi):
 
 
 @nb.njit(**_JIT)
+def _physical(xi, s):
+    """Grid coordinate to physical (testbed.stretch): s sinh(xi / s), or xi when s = 0."""
+    return s * math.sinh(xi / s) if s > 0.0 else xi
+
+
+@nb.njit(**_JIT)
+def _inv_jacobian(xi, s):
+    """d(xi)/dq at a grid coordinate: 1 / cosh(xi / s), or 1 when s = 0."""
+    return 1.0 / math.cosh(xi / s) if s > 0.0 else 1.0
+
+
+def inverse_jacobians(grid, axis, s):
+    """d(xi)/dq at the nodes of a grid axis with stretch scale s (ft)."""
+    return 1.0 / jacobian(grid.coordinate_vectors[axis], s)
+
+
+@nb.njit(**_JIT)
 def _node(x, lo, step, n):
     i = int(math.floor((x - lo) / step + 0.5))
     return min(max(i, 0), n - 1)
@@ -106,15 +127,17 @@ def _node(x, lo, step, n):
 # Fast problem: state (h, V, gamma); controls (alpha, mu); no disturbance (W_h = 0).
 # params = (scalars, lift (n_h, n_V, n_a), drag (n_h, n_V, n_a), g (n_h,), alphas (n_a,),
 #           alpha_bp, mach_bp, CL, CD, consts, sin_gamma (n_g,), cos_gamma (n_g,),
-#           dissipation (n_h, n_V, n_g, 3))
-# scalars = [sign, h_lo, dh, n_h, V_lo, dV, n_V, cos_mu_max, mu_max, gamma_lo, dgamma, n_g]
+#           dissipation (n_h, n_V, n_g, 3), live, 1/J_h (n_h,))
+# scalars = [sign, h_lo, dh, n_h, V_lo, dV, n_V, cos_mu_max, mu_max, gamma_lo, dgamma, n_g, s_h]
 # ---------------------------------------------------------------------------------------------
 
 @nb.njit(**_JIT)
 def _fast_dynamics(x, u, d, params, out):
-    lm, dm, g = _exact_lift_drag_gravity(params[5], params[6], params[7], params[8], params[9], x[0], x[1], u[0])
+    s_h = params[0][12]
+    h = _physical(x[0], s_h)
+    lm, dm, g = _exact_lift_drag_gravity(params[5], params[6], params[7], params[8], params[9], h, x[1], u[0])
     sg, cg = math.sin(x[2]), math.cos(x[2])
-    out[0] = x[1] * sg
+    out[0] = x[1] * sg * _inv_jacobian(x[0], s_h)
     out[1] = -dm - g * sg
     out[2] = (lm * math.cos(u[1]) - g * cg) / x[1]
 
@@ -145,7 +168,7 @@ def _fast_hamiltonian(x, p, params):
         value = -sign * p[1] * drag[i, j, a] + (turn if turn >= 0.0 else turn * cmax)
         if value > best:
             best = value
-    return p[0] * v * sg - p[1] * g * sg - p[2] * g * cg / v + sign * best
+    return p[0] * params[14][i] * v * sg - p[1] * g * sg - p[2] * g * cg / v + sign * best
 
 
 @nb.njit(**_JIT)
@@ -159,14 +182,15 @@ def _fast_dissipation(x, params, k):
     return params[12][i, j, m, k]
 
 
-def _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, cos_mu_max):
-    """max over the candidate controls of |f_k| at every (h, V, gamma) node, (n_h, n_V, n_g, 3)."""
+def _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, cos_mu_max, inv_jac_h):
+    """max over the candidate controls of |f_k| at every (h, V, gamma) node, (n_h, n_V, n_g, 3),
+    in grid units (h rate divided by dh/dxi)."""
     v = v_nodes[None, :, None, None]
     sg, cg = sin_g[None, None, :, None], cos_g[None, None, :, None]
     gg = g[:, None, None, None]
     lm, dm = lift[:, :, None, :], drag[:, :, None, :]
     table = np.empty(lift.shape[:2] + (len(sin_g), 3))
-    table[..., 0] = np.abs(v[..., 0] * sg[..., 0]) * np.ones(lift.shape[:2] + (1,))
+    table[..., 0] = np.abs(v[..., 0] * sg[..., 0]) * inv_jac_h[:, None, None]
     table[..., 1] = np.max(np.abs(-dm - gg * sg), axis=-1)
     table[..., 2] = np.max(np.maximum(np.abs(lm - gg * cg), np.abs(lm * cos_mu_max - gg * cg)) / v, axis=-1)
     return table
@@ -178,10 +202,11 @@ def _fast_optimal_control(x, p, params, out):
     s, alphas = params[0], params[4]
     sign, cmax, mu_max = s[0], s[7], s[8]
     v, sg, cg = x[1], math.sin(x[2]), math.cos(x[2])
+    h = _physical(x[0], s[12])
     best = -1e300
     out[0], out[1] = alphas[0], 0.0
     for k in range(alphas.shape[0]):
-        lm, dm, g = _exact_lift_drag_gravity(params[5], params[6], params[7], params[8], params[9], x[0], v, alphas[k])
+        lm, dm, g = _exact_lift_drag_gravity(params[5], params[6], params[7], params[8], params[9], h, v, alphas[k])
         level = sign * p[2] * lm >= 0.0
         value = sign * _fast_objective(p, v, sg, cg, lm, dm, g, 1.0 if level else cmax)
         if value > best:
@@ -201,24 +226,27 @@ class FastRLV(System):
     nodes carry the aero tables); live (see live_box) bounds where the flight goes on,
     the whole grid by default. control_mode "max" for the viability (SUPMIN) form,
     "min" for reach-avoid (the control drives the value down into the target).
-    paper_grid = 5 searches the paper's 5 alphas; 0 the exact breakpoint set."""
+    paper_grid = 5 searches the paper's 5 alphas; 0 the exact breakpoint set.
+    stretch_h_ft: the h axis is in grid coordinates xi = s asinh(h / s) (0: h itself)."""
 
-    def __init__(self, pm, grid, alpha_range_rad, mu_max_rad, control_mode="max", paper_grid=0, live=None):
+    def __init__(self, pm, grid, alpha_range_rad, mu_max_rad, control_mode="max", paper_grid=0, live=None,
+                 stretch_h_ft=0.0):
         live = live_box(grid, grid.lo, grid.hi) if live is None else np.asarray(live, float)
         alphas = candidate_alphas(pm.alpha_bp_deg, *alpha_range_rad, paper_grid=paper_grid)
-        h_nodes, v_nodes, g_nodes = grid.coordinate_vectors
-        lift, drag, g = aero_node_tables(pm, h_nodes, v_nodes, alphas)
+        xi_nodes, v_nodes, g_nodes = grid.coordinate_vectors
+        lift, drag, g = aero_node_tables(pm, to_physical(xi_nodes, stretch_h_ft), v_nodes, alphas)
         sin_g, cos_g = np.sin(g_nodes), np.cos(g_nodes)
-        diss = _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, math.cos(mu_max_rad))
+        inv_jac_h = inverse_jacobians(grid, 0, stretch_h_ft)
+        diss = _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, math.cos(mu_max_rad), inv_jac_h)
         sign = 1.0 if control_mode == "max" else -1.0
         scalars = np.array([sign, grid.lo[0], grid.spacing[0], grid.shape[0], grid.lo[1],
                             grid.spacing[1], grid.shape[1], math.cos(mu_max_rad), mu_max_rad,
-                            grid.lo[2], grid.spacing[2], grid.shape[2]])
+                            grid.lo[2], grid.spacing[2], grid.shape[2], stretch_h_ft])
         super().__init__(
             name="rlv-fast", ndim=3, n_controls=2, n_disturbances=0, control_mode=control_mode,
-            params=(scalars, lift, drag, g, alphas) + aero_arrays(pm) + (sin_g, cos_g, diss, live),
+            params=(scalars, lift, drag, g, alphas) + aero_arrays(pm) + (sin_g, cos_g, diss, live, inv_jac_h),
             parameters=dict(alphas_rad=alphas.tolist(), mu_max_rad=float(mu_max_rad),
-                            paper_grid=int(paper_grid)),
+                            paper_grid=int(paper_grid), stretch_h_ft=float(stretch_h_ft)),
             dynamics=_fast_dynamics, hamiltonian=_fast_hamiltonian,
             optimal_control=_fast_optimal_control, optimal_disturbance=_no_disturbance,
             dissipation=_fast_dissipation)
@@ -228,8 +256,9 @@ class FastRLV(System):
 # Slow problem: state (h, x, y, psi); pseudo-controls (V, gamma) from the fast safe set at
 # each altitude node, with the turn they allow; disturbance (W_x, W_y) in a box per altitude.
 # params = (scalars, combo_v (n_h, m), combo_gamma (n_h, m), combo_turn (n_h, m),
-#           n_combos (n_h,), wind (n_h, 4) = [wx_lo, wx_hi, wy_lo, wy_hi], diss (n_h, 4))
-# scalars = [sign, h_lo, dh, n_h]
+#           n_combos (n_h,), wind (n_h, 4) = [wx_lo, wx_hi, wy_lo, wy_hi], diss (n_h, 4)
+#           (physical units), live, 1/J_h (n_h,), 1/J_x (n_x,), 1/J_y (n_y,))
+# scalars = [sign, h_lo, dh, n_h, x_lo, dx, n_x, y_lo, dy, n_y, s_h, s_x, s_y]
 # combo_turn is the largest |psi_dot| (rad/s) the pseudo-control allows; the bank's side
 # is closed-form (the sign of p_psi), so it multiplies |p_psi|.
 # ---------------------------------------------------------------------------------------------
@@ -237,10 +266,10 @@ class FastRLV(System):
 @nb.njit(**_JIT)
 def _slow_dynamics(x, u, d, params, out):
     """u = (V ft/s, gamma rad, psi_dot rad/s) as the pseudo-control; d = (W_x, W_y) ft/s."""
-    v, gamma = u[0], u[1]
-    out[0] = v * math.sin(gamma)
-    out[1] = v * math.cos(gamma) * math.cos(x[3]) + d[0]
-    out[2] = v * math.cos(gamma) * math.sin(x[3]) + d[1]
+    v, gamma, s = u[0], u[1], params[0]
+    out[0] = v * math.sin(gamma) * _inv_jacobian(x[0], s[10])
+    out[1] = (v * math.cos(gamma) * math.cos(x[3]) + d[0]) * _inv_jacobian(x[1], s[11])
+    out[2] = (v * math.cos(gamma) * math.sin(x[3]) + d[1]) * _inv_jacobian(x[2], s[12])
     out[3] = u[2]
 
 
@@ -253,33 +282,37 @@ def _wind_term(sign, px, py, w):
 
 @nb.njit(**_JIT)
 def _slow_best(x, p, params):
+    """(h node, best sign * control terms, its pseudo-control, physical p_x, p_y)."""
     s = params[0]
     sign = s[0]
     i = _node(x[0], s[1], s[2], int(s[3]))
+    ph = p[0] * params[8][i]
+    px = p[1] * params[9][_node(x[1], s[4], s[5], int(s[6]))]
+    py = p[2] * params[10][_node(x[2], s[7], s[8], int(s[9]))]
     cv, cgam, cturn = params[1], params[2], params[3]
-    horizontal = p[1] * math.cos(x[3]) + p[2] * math.sin(x[3])
+    horizontal = px * math.cos(x[3]) + py * math.sin(x[3])
     turn = abs(p[3])
     best, arg = -1e300, 0
     for c in range(int(params[4][i])):
         v, gam = cv[i, c], cgam[i, c]
-        value = sign * v * (p[0] * math.sin(gam) + math.cos(gam) * horizontal) + turn * cturn[i, c]
+        value = sign * v * (ph * math.sin(gam) + math.cos(gam) * horizontal) + turn * cturn[i, c]
         if value > best:
             best, arg = value, c
-    return i, best, arg
+    return i, best, arg, px, py
 
 
 @nb.njit(**_JIT)
 def _slow_hamiltonian(x, p, params):
     if _ended(x, params[LIVE_SLOW]):
         return 0.0  # touchdown or failure: the flight has ended
-    i, best, _arg = _slow_best(x, p, params)
+    i, best, _arg, px, py = _slow_best(x, p, params)
     sign = params[0][0]
-    return sign * best + _wind_term(sign, p[1], p[2], params[5][i])
+    return sign * best + _wind_term(sign, px, py, params[5][i])
 
 
 @nb.njit(**_JIT)
 def _slow_optimal_control(x, p, params, out):
-    i, _best, c = _slow_best(x, p, params)
+    i, _best, c, _px, _py = _slow_best(x, p, params)
     sign = params[0][0]
     out[0] = params[1][i, c]
     out[1] = params[2][i, c]
@@ -302,7 +335,13 @@ def _slow_dissipation(x, params, k):
         return 0.0
     s = params[0]
     i = _node(x[0], s[1], s[2], int(s[3]))
-    return params[6][i, k]
+    if k == 0:
+        return params[6][i, 0] * params[8][i]
+    if k == 1:
+        return params[6][i, 1] * params[9][_node(x[1], s[4], s[5], int(s[6]))]
+    if k == 2:
+        return params[6][i, 2] * params[10][_node(x[2], s[7], s[8], int(s[9]))]
+    return params[6][i, 3]
 
 
 def turn_rate_bound(lift_max, v, gamma, g, mu_max_rad, quasi_steady):
@@ -319,9 +358,11 @@ def turn_rate_bound(lift_max, v, gamma, g, mu_max_rad, quasi_steady):
 class SlowRLV(System):
     """The slow subsystem (h, x, y, psi) in ft, ft, ft, rad with psi periodic. combos is a
     list over the grid's h nodes of (V (ft/s), gamma (rad), turn bound (rad/s)) arrays of
-    admissible pseudo-controls; wind_box (n_h, 4) the wind bound at each h node (ft/s)."""
+    admissible pseudo-controls; wind_box (n_h, 4) the wind bound at each h node (ft/s);
+    stretch_ft = (s_h, s_x, s_y): the stretch scales of the h, x, y grid axes (0: none)."""
 
-    def __init__(self, grid, combos, wind_box, control_mode="max", description="", live=None):
+    def __init__(self, grid, combos, wind_box, control_mode="max", description="", live=None,
+                 stretch_ft=(0.0, 0.0, 0.0)):
         live = live_box(grid, grid.lo, grid.hi) if live is None else np.asarray(live, float)
         n_h = grid.shape[0]
         if len(combos) != n_h or np.shape(wind_box) != (n_h, 4):
@@ -339,11 +380,14 @@ class SlowRLV(System):
                 diss[i] = [np.max(np.abs(v * np.sin(gam))), np.max(v * np.cos(gam)) + wx,
                            np.max(v * np.cos(gam)) + wy, np.max(turn)]
         sign = 1.0 if control_mode == "max" else -1.0
-        scalars = np.array([sign, grid.lo[0], grid.spacing[0], n_h])
+        scalars = np.array([sign, grid.lo[0], grid.spacing[0], n_h, grid.lo[1], grid.spacing[1], grid.shape[1],
+                            grid.lo[2], grid.spacing[2], grid.shape[2], *stretch_ft])
+        inv_jac = tuple(inverse_jacobians(grid, k, stretch_ft[k]) for k in range(3))
         super().__init__(
             name="rlv-slow", ndim=4, n_controls=3, n_disturbances=2, control_mode=control_mode,
-            params=(scalars, cv, cg, ct, count, wind_box, diss, live),
-            parameters=dict(combos_per_altitude=count.astype(int).tolist(), description=description),
+            params=(scalars, cv, cg, ct, count, wind_box, diss, live) + inv_jac,
+            parameters=dict(combos_per_altitude=count.astype(int).tolist(), description=description,
+                            stretch_ft=[float(v) for v in stretch_ft]),
             dynamics=_slow_dynamics, hamiltonian=_slow_hamiltonian,
             optimal_control=_slow_optimal_control, optimal_disturbance=_worst_wind,
             dissipation=_slow_dissipation)
@@ -352,18 +396,21 @@ class SlowRLV(System):
 # ---------------------------------------------------------------------------------------------
 # Direct 6D: state (h, x, y, V, gamma, psi); controls (alpha, mu); disturbance (W_x, W_y).
 # params = (scalars, lift (n_h, n_V, n_a), drag, g (n_h,), alphas, wind (n_h, 4),
-#           alpha_bp, mach_bp, CL, CD, consts)
-# scalars = [sign, h_lo, dh, n_h, V_lo, dV, n_V, mu_max, cos_mu_max, sin_mu_max, tan_mu_max]
+#           alpha_bp, mach_bp, CL, CD, consts, live, 1/J_h (n_h,), 1/J_x (n_x,), 1/J_y (n_y,))
+# scalars = [sign, h_lo, dh, n_h, V_lo, dV, n_V, mu_max, cos_mu_max, sin_mu_max, tan_mu_max,
+#            x_lo, dx, n_x, y_lo, dy, n_y, s_h, s_x, s_y]
 # ---------------------------------------------------------------------------------------------
 
 @nb.njit(**_JIT)
 def _sixd_dynamics(x, u, d, params, out):
-    lm, dm, g = _exact_lift_drag_gravity(params[6], params[7], params[8], params[9], params[10], x[0], x[3], u[0])
+    s = params[0]
+    h = _physical(x[0], s[17])
+    lm, dm, g = _exact_lift_drag_gravity(params[6], params[7], params[8], params[9], params[10], h, x[3], u[0])
     sg, cg = math.sin(x[4]), math.cos(x[4])
     v = x[3]
-    out[0] = v * sg
-    out[1] = v * cg * math.cos(x[5]) + d[0]
-    out[2] = v * cg * math.sin(x[5]) + d[1]
+    out[0] = v * sg * _inv_jacobian(x[0], s[17])
+    out[1] = (v * cg * math.cos(x[5]) + d[0]) * _inv_jacobian(x[1], s[18])
+    out[2] = (v * cg * math.sin(x[5]) + d[1]) * _inv_jacobian(x[2], s[19])
     out[3] = -dm - g * sg
     out[4] = (lm * math.cos(u[1]) - g * cg) / v
     out[5] = lm * math.sin(u[1]) / (v * cg)
@@ -397,18 +444,20 @@ def _sixd_best(x, p, params):
         if value > best:
             best, arg = value, k
     mu = mu_up if lift[i, j, arg] >= 0.0 else mu_down
-    rest = (p[0] * v * sg + p[1] * v * cg * math.cos(x[5]) + p[2] * v * cg * math.sin(x[5])
+    ph = p[0] * params[12][i]
+    px = p[1] * params[13][_node(x[1], s[11], s[12], int(s[13]))]
+    py = p[2] * params[14][_node(x[2], s[14], s[15], int(s[16]))]
+    rest = (ph * v * sg + px * v * cg * math.cos(x[5]) + py * v * cg * math.sin(x[5])
             - p[3] * g * sg - p[4] * g * cg / v)
-    return i, best, arg, mu, rest
+    return i, best, arg, mu, rest + _wind_term(sign, px, py, params[5][i])
 
 
 @nb.njit(**_JIT)
 def _sixd_hamiltonian(x, p, params):
     if _ended(x, params[LIVE_SIXD]):
         return 0.0  # touchdown or failure: the flight has ended
-    i, best, _arg, _mu, rest = _sixd_best(x, p, params)
-    sign = params[0][0]
-    return rest + sign * best + _wind_term(sign, p[1], p[2], params[5][i])
+    _i, best, _arg, _mu, rest = _sixd_best(x, p, params)
+    return rest + params[0][0] * best
 
 
 @nb.njit(**_JIT)
@@ -428,12 +477,12 @@ def _sixd_dissipation(x, params, k):
     j = _node(x[3], s[4], s[5], int(s[6]))
     v, sg, cg = x[3], math.sin(x[4]), math.cos(x[4])
     if k == 0:
-        return abs(v * sg)
+        return abs(v * sg) * params[12][i]
     w = params[5][i]
     if k == 1:
-        return v * cg * abs(math.cos(x[5])) + max(abs(w[0]), abs(w[1]))
+        return (v * cg * abs(math.cos(x[5])) + max(abs(w[0]), abs(w[1]))) * params[13][_node(x[1], s[11], s[12], int(s[13]))]
     if k == 2:
-        return v * cg * abs(math.sin(x[5])) + max(abs(w[2]), abs(w[3]))
+        return (v * cg * abs(math.sin(x[5])) + max(abs(w[2]), abs(w[3]))) * params[14][_node(x[2], s[14], s[15], int(s[16]))]
     lift, drag, g = params[1], params[2], params[3][i]
     bound = 0.0
     for a in range(lift.shape[2]):
@@ -449,21 +498,26 @@ def _sixd_dissipation(x, params, k):
 
 class SixDRLV(System):
     """The full point-mass model (h, x, y, V, gamma, psi) in ft, ft, ft, ft/s, rad, rad,
-    psi periodic, on a given grid; wind_box (n_h, 4) the wind bound at each h node."""
+    psi periodic, on a given grid; wind_box (n_h, 4) the wind bound at each h node;
+    stretch_ft = (s_h, s_x, s_y): the stretch scales of the h, x, y grid axes (0: none)."""
 
-    def __init__(self, pm, grid, alpha_range_rad, mu_max_rad, wind_box, control_mode="max", live=None):
+    def __init__(self, pm, grid, alpha_range_rad, mu_max_rad, wind_box, control_mode="max", live=None,
+                 stretch_ft=(0.0, 0.0, 0.0)):
         live = live_box(grid, grid.lo, grid.hi) if live is None else np.asarray(live, float)
         alphas = candidate_alphas(pm.alpha_bp_deg, *alpha_range_rad)
-        h_nodes, v_nodes = grid.coordinate_vectors[0], grid.coordinate_vectors[3]
-        lift, drag, g = aero_node_tables(pm, h_nodes, v_nodes, alphas)
+        h_nodes = to_physical(grid.coordinate_vectors[0], stretch_ft[0])
+        lift, drag, g = aero_node_tables(pm, h_nodes, grid.coordinate_vectors[3], alphas)
         sign = 1.0 if control_mode == "max" else -1.0
         scalars = np.array([sign, grid.lo[0], grid.spacing[0], grid.shape[0], grid.lo[3], grid.spacing[3],
                             grid.shape[3], mu_max_rad, math.cos(mu_max_rad), math.sin(mu_max_rad),
-                            math.tan(mu_max_rad)])
+                            math.tan(mu_max_rad), grid.lo[1], grid.spacing[1], grid.shape[1], grid.lo[2],
+                            grid.spacing[2], grid.shape[2], *stretch_ft])
+        inv_jac = tuple(inverse_jacobians(grid, k, stretch_ft[k]) for k in range(3))
         super().__init__(
             name="rlv-6d", ndim=6, n_controls=2, n_disturbances=2, control_mode=control_mode,
-            params=(scalars, lift, drag, g, alphas, np.asarray(wind_box, float)) + aero_arrays(pm) + (live,),
-            parameters=dict(alphas_rad=alphas.tolist(), mu_max_rad=float(mu_max_rad)),
+            params=(scalars, lift, drag, g, alphas, np.asarray(wind_box, float)) + aero_arrays(pm) + (live,) + inv_jac,
+            parameters=dict(alphas_rad=alphas.tolist(), mu_max_rad=float(mu_max_rad),
+                            stretch_ft=[float(v) for v in stretch_ft]),
             dynamics=_sixd_dynamics, hamiltonian=_sixd_hamiltonian,
             optimal_control=_sixd_optimal_control, optimal_disturbance=_worst_wind,
             dissipation=_sixd_dissipation)

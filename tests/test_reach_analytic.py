@@ -7,7 +7,6 @@ maximum norm; WENO5 still gains in the mean (observed ~1.7) and in constant.
 """
 
 import numpy as np
-import pytest
 
 import reach
 from reach.sets import Box, FiniteSet

@@ -28,7 +28,8 @@ def _translation_setup(n=161):
     x, y = g.mesh()
     centre, radius, velocity = (0.5, 0.25), 0.75, (1.0, 0.5)
     v0 = g.broadcast(np.hypot(x - centre[0], y - centre[1]) - radius)
-    return g, v0, lambda T: g.broadcast(translate_disk(x, y, centre, radius, velocity, T)), RigidMotion2D(velocity=velocity)
+    exact = lambda T: g.broadcast(translate_disk(x, y, centre, radius, velocity, T))  # noqa: E731
+    return g, v0, exact, RigidMotion2D(velocity=velocity)
 
 
 def test_tvd_runge_kutta_orders_in_time():

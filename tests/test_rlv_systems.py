@@ -8,7 +8,9 @@ import pytest
 
 from reach.grid import Grid
 from testbed.pointmass import make_params
+from testbed.pointmass import derivatives
 from testbed.rlv_systems import FastRLV, SixDRLV, SlowRLV
+from testbed.stretch import jacobian, to_grid, to_physical
 from testbed.units import FPS_PER_KT
 from testbed.vehicle import load_vehicle
 
@@ -34,10 +36,11 @@ def _brute(system, x, p, controls, disturbances):
     return sign * best
 
 
-@pytest.mark.parametrize("mode", ["max", "min"])
-def test_fast_hamiltonian_is_the_optimum_over_the_control_box(mode):
-    grid = Grid([0.0, 150 * FPS_PER_KT, -1.0], [35000.0, 300 * FPS_PER_KT, 1.0], (12, 10, 11))
-    system = FastRLV(PM, grid, ALPHA, MU, control_mode=mode)
+@pytest.mark.parametrize("mode, stretch", [("max", 0.0), ("min", 0.0), ("min", 800.0)])
+def test_fast_hamiltonian_is_the_optimum_over_the_control_box(mode, stretch):
+    top = to_grid(35000.0, stretch)
+    grid = Grid([0.0, 150 * FPS_PER_KT, -1.0], [top, 300 * FPS_PER_KT, 1.0], (12, 10, 11))
+    system = FastRLV(PM, grid, ALPHA, MU, control_mode=mode, stretch_h_ft=stretch)
     alphas = system.params[4]
     controls = [(a, m) for a in alphas for m in np.linspace(-MU, MU, 41)]
     for x in _nodes(grid, 25):
@@ -53,12 +56,13 @@ def sign_value(system, x, p, u, d=()):
     return float(p @ system(x, u, d))
 
 
-@pytest.mark.parametrize("mode", ["max", "min"])
-def test_sixd_hamiltonian_closed_form_bank_and_worst_wind(mode):
-    grid = Grid([0.0, -1e4, -1e4, 150 * FPS_PER_KT, -1.0, -math.pi],
-                      [35000.0, 1e4, 1e4, 300 * FPS_PER_KT, 1.0, math.pi], (6, 5, 5, 6, 7, 8), periodic=(5,))
+@pytest.mark.parametrize("mode, stretch", [("max", (0.0, 0.0, 0.0)), ("min", (0.0, 0.0, 0.0)), ("min", (800.0, 300.0, 500.0))])
+def test_sixd_hamiltonian_closed_form_bank_and_worst_wind(mode, stretch):
+    grid = Grid([0.0, to_grid(-1e4, stretch[1]), to_grid(-1e4, stretch[2]), 150 * FPS_PER_KT, -1.0, -math.pi],
+                [to_grid(35000.0, stretch[0]), to_grid(1e4, stretch[1]), to_grid(1e4, stretch[2]), 300 * FPS_PER_KT, 1.0, math.pi],
+                (6, 5, 5, 6, 7, 8), periodic=(5,))
     wind = np.tile([-20.0, 4.0, -3.0, 15.0], (6, 1))
-    system = SixDRLV(PM, grid, ALPHA, MU, wind, control_mode=mode)
+    system = SixDRLV(PM, grid, ALPHA, MU, wind, control_mode=mode, stretch_ft=stretch)
     alphas = system.params[4]
     mus = np.linspace(-MU, MU, 401)
     winds = [(wx, wy) for wx in (-20.0, 4.0) for wy in (-3.0, 15.0)]
@@ -67,20 +71,26 @@ def test_sixd_hamiltonian_closed_form_bank_and_worst_wind(mode):
         h = system.hamiltonian(x, p, system.params)
         controls = [(a, m) for a in alphas for m in mus]
         brute = _brute(system, x, p, controls, winds)
-        # The bank is continuous: a 0.3 deg search step can only fall short of the optimum.
+        # The bank is continuous: a 0.3 deg search step can only fall short of the optimum,
+        # by about (0.15 deg)^2 / 2 = 3.4e-6 of the size of p.f (bounded through the
+        # dissipation bounds, max |f_k|).
+        scale = sum(abs(p[k]) * system.dissipation(x, system.params, k) for k in range(6))
         assert system.mode_sign * (h - brute) >= -1e-12
-        assert h == pytest.approx(brute, rel=1e-5, abs=1e-9)
+        assert abs(h - brute) <= 1e-5 * scale
 
 
-def test_slow_hamiltonian_searches_the_pseudo_controls_and_the_wind():
-    grid = Grid([0.0, -1e4, -1e4, -math.pi], [35000.0, 1e4, 1e4, math.pi], (5, 6, 6, 8), periodic=(3,))
+@pytest.mark.parametrize("stretch", [(0.0, 0.0, 0.0), (800.0, 300.0, 500.0)])
+def test_slow_hamiltonian_searches_the_pseudo_controls_and_the_wind(stretch):
+    grid = Grid([0.0, to_grid(-1e4, stretch[1]), to_grid(-1e4, stretch[2]), -math.pi],
+                [to_grid(35000.0, stretch[0]), to_grid(1e4, stretch[1]), to_grid(1e4, stretch[2]), math.pi],
+                (5, 6, 6, 8), periodic=(3,))
     combos = []
     for i in range(5):
         n = 3 + i
         combos.append((RNG.uniform(260, 500, n), RNG.uniform(-0.6, 0.1, n), RNG.uniform(0.0, 0.3, n)))
     wind = np.tile([-20.0, 4.0, -3.0, 15.0], (5, 1))
     for mode in ("max", "min"):
-        system = SlowRLV(grid, combos, wind, control_mode=mode)
+        system = SlowRLV(grid, combos, wind, control_mode=mode, stretch_ft=stretch)
         for x in _nodes(grid, 20):
             i = int(round(x[0] / grid.spacing[0]))
             v, gam, turn = combos[i]
@@ -104,3 +114,21 @@ def test_dissipation_bounds_the_dynamics():
             for m in np.linspace(-MU, MU, 9):
                 f = system(x, (a, m), ())
                 assert np.all(np.abs(f) <= np.array(bounds) * (1 + 1e-12) + 1e-12)
+
+
+def test_stretched_dynamics_are_the_physical_rates_over_the_jacobian():
+    stretch = (800.0, 300.0, 500.0)
+    grid = Grid([0.0, to_grid(-1e4, 300.0), to_grid(-1e4, 500.0), 150 * FPS_PER_KT, -1.0, -math.pi],
+                [to_grid(35000.0, 800.0), to_grid(1e4, 300.0), to_grid(1e4, 500.0), 300 * FPS_PER_KT, 1.0, math.pi],
+                (6, 5, 5, 6, 7, 8), periodic=(5,))
+    system = SixDRLV(PM, grid, ALPHA, MU, np.zeros((6, 4)), stretch_ft=stretch)
+    for xi in _nodes(grid, 10):
+        u, d = (0.2, 0.3), (-7.0, 4.0)
+        q = xi.copy()
+        for k in range(3):
+            q[k] = to_physical(xi[k], stretch[k])
+        physical = np.array(derivatives(PM, q[0], q[3], q[4], q[5], u[0], u[1], d[0], d[1]))
+        grid_rates = system(xi, u, d)
+        for k in range(3):
+            grid_rates[k] *= jacobian(xi[k], stretch[k])
+        assert np.allclose(grid_rates, physical, rtol=1e-12, atol=1e-9)

@@ -115,7 +115,8 @@ class DoubleIntegrator(System):
                        optimal_disturbance=_optimal_disturbance_finite)
         super().__init__(
             name="double_integrator", ndim=2, n_controls=1, n_disturbances=1, control_mode=control_mode,
-            params=params, parameters=dict(control_set=control_set.to_dict(), disturbance_set=disturbance_set.to_dict()),
+            params=params,
+            parameters=dict(control_set=control_set.to_dict(), disturbance_set=disturbance_set.to_dict()),
             dynamics=_dynamics, dissipation=_dissipation, **fns)
 
 
