@@ -118,18 +118,22 @@ def _axis(lo, hi, n, pad_lo, pad_hi):
     return lo - pad_lo * step, hi + pad_hi * step
 
 
-def stretches(problem, names, reach_avoid):
-    """Stretch scale (ft, testbed.stretch) of each named axis: h from altitude_stretch_ft,
-    x and y from position_stretch_ft on reach-avoid grids; 0 for every other axis and for
-    the paper's grids."""
+def stretches(problem, names, reach_avoid, stretch_gamma=False):
+    """(scale, centre) of the stretch (testbed.stretch) of each named axis on reach-avoid
+    grids: h from altitude_stretch_ft and x, y from position_stretch_ft (centre 0), and
+    with stretch_gamma (the fast problem) gamma from gamma_stretch_deg around
+    gamma_stretch_centre_deg; (0, 0) for every other axis and for the paper's grids."""
     if not reach_avoid:
-        return tuple(0.0 for _ in names)
+        return tuple((0.0, 0.0) for _ in names)
     spec = problem.spec
-    scale = dict(h=spec["altitude_stretch_ft"], x=spec["position_stretch_ft"], y=spec["position_stretch_ft"])
-    return tuple(float(scale.get(name, 0.0)) for name in names)
+    maps = dict(h=(spec["altitude_stretch_ft"], 0.0), x=(spec["position_stretch_ft"], 0.0),
+                y=(spec["position_stretch_ft"], 0.0))
+    if stretch_gamma:
+        maps["gamma"] = (math.radians(spec["gamma_stretch_deg"]), math.radians(spec["gamma_stretch_centre_deg"]))
+    return tuple(tuple(float(v) for v in maps.get(name, (0.0, 0.0))) for name in names)
 
 
-def _bounds(problem, names, shape, reach_avoid, ceiling_ft=None):
+def _bounds(problem, names, shape, reach_avoid, ceiling_ft=None, stretch_gamma=False):
     """Grid bounds (grid coordinates) for the named axes. The paper's grids lie exactly on
     the flight domain.
     Reach-avoid grids extend PAD_CELLS cells past every constraint (below the runway and
@@ -141,11 +145,11 @@ def _bounds(problem, names, shape, reach_avoid, ceiling_ft=None):
                   y=(-d.max_abs_y_ft, d.max_abs_y_ft), V=(d.min_speed_fps, d.max_speed_fps),
                   gamma=(d.min_gamma_rad, d.max_gamma_rad))
     lo, hi = [], []
-    for name, n, s in zip(names, shape, stretches(problem, names, reach_avoid)):
+    for name, n, (s, c) in zip(names, shape, stretches(problem, names, reach_avoid, stretch_gamma)):
         if name == "psi":
             lo.append(-math.pi), hi.append(math.pi)
             continue
-        a, b = (float(to_grid(v, s)) for v in ranges[name])
+        a, b = (float(to_grid(v, s, c)) for v in ranges[name])
         pad = PAD_CELLS if reach_avoid else 0
         a, b = _axis(a, b, n, pad, pad)
         lo.append(a), hi.append(b)
@@ -154,15 +158,15 @@ def _bounds(problem, names, shape, reach_avoid, ceiling_ft=None):
 
 def physical_mesh(grid, scales):
     """The grid's open mesh in physical coordinates (testbed.stretch), one array per axis."""
-    return tuple(to_physical(m, s) for m, s in zip(grid.mesh(), scales))
+    return tuple(to_physical(m, s, c) for m, (s, c) in zip(grid.mesh(), scales))
 
 
-def _ground_spacing(grid, s_h):
-    """Physical height (ft) of the cell just above the runway."""
-    return float(to_physical(grid.spacing[0], s_h))
+def _ground_spacing(grid, h_map):
+    """Physical height (ft) of the cell just above the runway; h_map = (scale, 0)."""
+    return float(to_physical(grid.spacing[0], *h_map))
 
 
-def _live(problem, names, grid, reach_avoid, ceiling_ft=None):
+def _live(problem, names, grid, reach_avoid, ceiling_ft=None, stretch_gamma=False):
     """Where the flight goes on (testbed.rlv_systems.live_box), in grid coordinates: the
     flight domain, with the runway as the floor; for the paper's grids, the whole grid."""
     if not reach_avoid:
@@ -171,13 +175,13 @@ def _live(problem, names, grid, reach_avoid, ceiling_ft=None):
     ranges = dict(h=(0.0, ceiling_ft or d.max_altitude_ft), x=(d.min_x_ft, d.max_x_ft), y=(-d.max_abs_y_ft, d.max_abs_y_ft),
                   V=(d.min_speed_fps, d.max_speed_fps), gamma=(d.min_gamma_rad, d.max_gamma_rad),
                   psi=(-np.inf, np.inf))
-    return np.array([float(to_grid(b, s)) for name, s in zip(names, stretches(problem, names, True))
+    return np.array([float(to_grid(b, s, c)) for name, (s, c) in zip(names, stretches(problem, names, True, stretch_gamma))
                      for b in ranges[name]])
 
 
 def fast_grid(problem, reach_avoid):
     shape = tuple(problem.spec["fast_grid"])
-    return reach.Grid(*_bounds(problem, ("h", "V", "gamma"), shape, reach_avoid), shape)
+    return reach.Grid(*_bounds(problem, ("h", "V", "gamma"), shape, reach_avoid, stretch_gamma=True), shape)
 
 
 def slow_grid(problem, reach_avoid):
@@ -246,8 +250,9 @@ class Envelope:
         self.fast, self.slow, self.sixd, self.meta = fast, slow, sixd, dict(meta)
         self._fast_sign = 1.0 if fast.metadata["set"] == "V >= 0" else -1.0
         self._slow_sign = 1.0 if slow.metadata["set"] == "V >= 0" else -1.0
-        stretch = self.meta.get("stretch_ft", {})
-        self._stretch = np.array([stretch.get("h", 0.0), stretch.get("x", 0.0), stretch.get("y", 0.0)])
+        stretch = self.meta.get("stretch", {})
+        self._maps = [tuple(stretch.get(k, (0.0, 0.0))) for k in ("h", "x", "y")]
+        self._gamma_map = tuple(stretch.get("gamma", (0.0, 0.0)))
         self._fast_point, self._slow_point = np.empty(3), np.empty(4)
         self._grad3, self._grad4 = np.empty(3), np.empty(4)
 
@@ -255,11 +260,14 @@ class Envelope:
     def formulation(self):
         return self.meta["formulation"]
 
-    def grid_state(self, state):
-        """States (..., 6) in the value functions' grid coordinates (h, x, y stretched)."""
+    def grid_state(self, state, gamma=False):
+        """States (..., 6) in the value functions' grid coordinates: h, x, y stretched, and
+        with gamma=True gamma too (the fast problem's grid)."""
         g = np.array(state, dtype=np.float64)
         for k in range(3):
-            g[..., k] = to_grid(g[..., k], self._stretch[k])
+            g[..., k] = to_grid(g[..., k], *self._maps[k])
+        if gamma:
+            g[..., 4] = to_grid(g[..., 4], *self._gamma_map)
         return g
 
     def margin(self, state, source="decomposition"):
@@ -271,18 +279,18 @@ class Envelope:
                 raise ValueError("this envelope has no 6D value function")
             return -self.sixd.value(self.grid_state(s))  # the 6D check is reach-avoid: inside is V <= 0
         if s.ndim == 1:
-            st = self._stretch
-            h = st[0] * math.asinh(s[0] / st[0]) if st[0] > 0 else s[0]
-            self._fast_point[0], self._fast_point[1], self._fast_point[2] = h, s[3], s[4]
+            (sh, _), (sx, _), (sy, _), (sg, cg) = self._maps[0], self._maps[1], self._maps[2], self._gamma_map
+            h = sh * math.asinh(s[0] / sh) if sh > 0 else s[0]
+            self._fast_point[0], self._fast_point[1] = h, s[3]
+            self._fast_point[2] = sg * math.asinh((s[4] - cg) / sg) if sg > 0 else s[4]
             self._slow_point[0], self._slow_point[3] = h, s[5]
-            self._slow_point[1] = st[1] * math.asinh(s[1] / st[1]) if st[1] > 0 else s[1]
-            self._slow_point[2] = st[2] * math.asinh(s[2] / st[2]) if st[2] > 0 else s[2]
+            self._slow_point[1] = sx * math.asinh(s[1] / sx) if sx > 0 else s[1]
+            self._slow_point[2] = sy * math.asinh(s[2] / sy) if sy > 0 else s[2]
             vf = self.fast.value_and_gradient(self._fast_point, self._grad3)
             vs = self.slow.value_and_gradient(self._slow_point, self._grad4)
             return min(self._fast_sign * vf, self._slow_sign * vs)
-        g = self.grid_state(s)
-        fast = self._fast_sign * self.fast.value(g[:, [0, 3, 4]])
-        slow = self._slow_sign * self.slow.value(g[:, [0, 1, 2, 5]])
+        fast = self._fast_sign * self.fast.value(self.grid_state(s, gamma=True)[:, [0, 3, 4]])
+        slow = self._slow_sign * self.slow.value(self.grid_state(s)[:, [0, 1, 2, 5]])
         return np.minimum(fast, slow)
 
     def inside(self, state, margin=0.0, source="decomposition"):
@@ -377,13 +385,14 @@ def pseudo_controls(problem, fast_vf, h_nodes, reach_avoid):
     _h, v_nodes, g_nodes = fast_vf.grid.coordinate_vectors
     h_fast_lo, h_fast_hi = fast_vf.grid.lo[0], fast_vf.grid.hi[0]
     alphas = candidate_alphas(pm.alpha_bp_deg, d.min_alpha_rad, d.max_alpha_rad, paper_grid=0 if reach_avoid else 5)
-    vv, gg = np.meshgrid(v_nodes, g_nodes, indexing="ij")
+    h_map, g_map = stretches(problem, ("h", "gamma"), reach_avoid, stretch_gamma=True)
+    vv, gg_grid = np.meshgrid(v_nodes, g_nodes, indexing="ij")
+    gg = to_physical(gg_grid, *g_map)  # physical gamma (rad) of each fast grid node
     combos = []
-    s_h = stretches(problem, ("h",), reach_avoid)[0]
     for h in h_nodes:
         hq = min(max(h, h_fast_lo), h_fast_hi)
-        h_aero = max(float(to_physical(h, s_h)), 0.0)
-        points = np.column_stack([np.full(vv.size, hq), vv.ravel(), gg.ravel()])
+        h_aero = max(float(to_physical(h, *h_map)), 0.0)
+        points = np.column_stack([np.full(vv.size, hq), vv.ravel(), gg_grid.ravel()])
         safe = _safe_mask(fast_vf, points).reshape(vv.shape)
         lift_max = np.array([max(lift_drag_gravity(pm, h_aero, float(v), float(a))[0] for a in alphas) for v in v_nodes])
         gravity = lift_drag_gravity(pm, h_aero, float(v_nodes[0]), 0.0)[2]
@@ -421,10 +430,11 @@ def compute(problem, progress=print):
     timings = {}
 
     grid = fast_grid(problem, reach_avoid)
-    scales = stretches(problem, ("h", "V", "gamma"), reach_avoid)
+    scales = stretches(problem, ("h", "V", "gamma"), reach_avoid, stretch_gamma=True)
     fast_system = FastRLV(pm, grid, (d.min_alpha_rad, d.max_alpha_rad), d.max_bank_rad, control_mode=mode,
-                          paper_grid=0 if reach_avoid else 5, live=_live(problem, ("h", "V", "gamma"), grid, reach_avoid),
-                          stretch_h_ft=scales[0])
+                          paper_grid=0 if reach_avoid else 5,
+                          live=_live(problem, ("h", "V", "gamma"), grid, reach_avoid, stretch_gamma=True),
+                          stretch_h_ft=scales[0][0], stretch_gamma_rad=scales[2])
     h, v, g = physical_mesh(grid, scales)
     started = time.perf_counter()
     progress(f"fast problem (h, V, gamma) on {grid.shape} ...")
@@ -446,8 +456,8 @@ def compute(problem, progress=print):
     h_nodes = grid.coordinate_vectors[0]
     started = time.perf_counter()
     combos = pseudo_controls(problem, fast, h_nodes, reach_avoid)
-    slow_system = SlowRLV(grid, combos, problem.wind_box(to_physical(h_nodes, scales[0])), control_mode=mode,
-                          stretch_ft=scales[:3],
+    slow_system = SlowRLV(grid, combos, problem.wind_box(to_physical(h_nodes, *scales[0])), control_mode=mode,
+                          stretch_ft=tuple(sc for sc, _c in scales[:3]),
                           description="paper: safe V_lo/V_hi per safe gamma" if not reach_avoid else
                           "reach-avoid: safe V_lo/V_hi/max-turn per safe gamma",
                           live=_live(problem, ("h", "x", "y", "psi"), grid, reach_avoid))
@@ -471,7 +481,8 @@ def compute(problem, progress=print):
     if spec["sixd_grid"]:
         sixd, timings["sixd_s"] = compute_sixd(problem, progress)
     meta = dict(format=FORMAT_VERSION, key=problem.key(), formulation=spec["formulation"],
-                stretch_ft=dict(zip(("h", "x", "y"), stretches(problem, ("h", "x", "y"), reach_avoid))),
+                stretch=dict(zip(("h", "x", "y", "gamma"), (list(m) for m in stretches(
+                    problem, ("h", "x", "y", "gamma"), reach_avoid, stretch_gamma=True)))),
                 code_version=code_version(), vehicle_sha256=problem.vehicle.sha256, spec=spec,
                 wind_bound_sigmas=problem.wind_bound_sigmas, timings=timings)
     return Envelope(fast, slow, sixd, meta)
@@ -483,8 +494,8 @@ def compute_sixd(problem, progress=print):
     grid = sixd_grid(problem)
     scales = stretches(problem, ("h", "x", "y", "V", "gamma", "psi"), True)
     system = SixDRLV(problem.point_mass(), grid, (d.min_alpha_rad, d.max_alpha_rad), d.max_bank_rad,
-                     problem.wind_box(to_physical(grid.coordinate_vectors[0], scales[0])), control_mode="min",
-                     stretch_ft=scales[:3],
+                     problem.wind_box(to_physical(grid.coordinate_vectors[0], *scales[0])), control_mode="min",
+                     stretch_ft=tuple(sc for sc, _c in scales[:3]),
                      live=_live(problem, ("h", "x", "y", "V", "gamma", "psi"), grid, True,
                                 problem.spec["sixd_max_altitude_ft"]))
     h, x, y, v, g, p = physical_mesh(grid, scales)

@@ -107,6 +107,12 @@ def _physical(xi, s):
 
 
 @nb.njit(**_JIT)
+def _physical_about(xi, s, c):
+    """Grid coordinate to physical around a centre c: c + s sinh(xi / s), or xi when s = 0."""
+    return c + s * math.sinh(xi / s) if s > 0.0 else xi
+
+
+@nb.njit(**_JIT)
 def _inv_jacobian(xi, s):
     """d(xi)/dq at a grid coordinate: 1 / cosh(xi / s), or 1 when s = 0."""
     return 1.0 / math.cosh(xi / s) if s > 0.0 else 1.0
@@ -127,19 +133,21 @@ def _node(x, lo, step, n):
 # Fast problem: state (h, V, gamma); controls (alpha, mu); no disturbance (W_h = 0).
 # params = (scalars, lift (n_h, n_V, n_a), drag (n_h, n_V, n_a), g (n_h,), alphas (n_a,),
 #           alpha_bp, mach_bp, CL, CD, consts, sin_gamma (n_g,), cos_gamma (n_g,),
-#           dissipation (n_h, n_V, n_g, 3), live, 1/J_h (n_h,))
-# scalars = [sign, h_lo, dh, n_h, V_lo, dV, n_V, cos_mu_max, mu_max, gamma_lo, dgamma, n_g, s_h]
+#           dissipation (n_h, n_V, n_g, 3), live, 1/J_h (n_h,), 1/J_gamma (n_g,))
+# scalars = [sign, h_lo, dh, n_h, V_lo, dV, n_V, cos_mu_max, mu_max, gamma_lo, dgamma, n_g, s_h,
+#            s_gamma, c_gamma]
 # ---------------------------------------------------------------------------------------------
 
 @nb.njit(**_JIT)
 def _fast_dynamics(x, u, d, params, out):
-    s_h = params[0][12]
+    s_h, s_g, c_g = params[0][12], params[0][13], params[0][14]
     h = _physical(x[0], s_h)
     lm, dm, g = _exact_lift_drag_gravity(params[5], params[6], params[7], params[8], params[9], h, x[1], u[0])
-    sg, cg = math.sin(x[2]), math.cos(x[2])
+    gamma = _physical_about(x[2], s_g, c_g)
+    sg, cg = math.sin(gamma), math.cos(gamma)
     out[0] = x[1] * sg * _inv_jacobian(x[0], s_h)
     out[1] = -dm - g * sg
-    out[2] = (lm * math.cos(u[1]) - g * cg) / x[1]
+    out[2] = (lm * math.cos(u[1]) - g * cg) / x[1] * _inv_jacobian(x[2], s_g)
 
 
 @nb.njit(**_JIT)
@@ -158,9 +166,10 @@ def _fast_hamiltonian(x, p, params):
     k = _node(x[2], s[9], s[10], int(s[11]))
     lift, drag, g = params[1], params[2], params[3][i]
     v, sg, cg = x[1], params[10][k], params[11][k]
+    p_gamma = p[2] * params[15][k]
     # The control picks cos(mu) in [cos(mu_max), 1] to make sign * p_gamma * L cos(mu) largest
     # (L >= 0 for alpha >= 0; a negative lift flips the choice).
-    up = sign * p[2] / v
+    up = sign * p_gamma / v
     best = -1e300
     for a in range(lift.shape[2]):
         lm = lift[i, j, a]
@@ -168,7 +177,7 @@ def _fast_hamiltonian(x, p, params):
         value = -sign * p[1] * drag[i, j, a] + (turn if turn >= 0.0 else turn * cmax)
         if value > best:
             best = value
-    return p[0] * params[14][i] * v * sg - p[1] * g * sg - p[2] * g * cg / v + sign * best
+    return p[0] * params[14][i] * v * sg - p[1] * g * sg - p_gamma * g * cg / v + sign * best
 
 
 @nb.njit(**_JIT)
@@ -182,7 +191,7 @@ def _fast_dissipation(x, params, k):
     return params[12][i, j, m, k]
 
 
-def _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, cos_mu_max, inv_jac_h):
+def _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, cos_mu_max, inv_jac_h, inv_jac_g):
     """max over the candidate controls of |f_k| at every (h, V, gamma) node, (n_h, n_V, n_g, 3),
     in grid units (h rate divided by dh/dxi)."""
     v = v_nodes[None, :, None, None]
@@ -192,7 +201,8 @@ def _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, cos_mu_max, in
     table = np.empty(lift.shape[:2] + (len(sin_g), 3))
     table[..., 0] = np.abs(v[..., 0] * sg[..., 0]) * inv_jac_h[:, None, None]
     table[..., 1] = np.max(np.abs(-dm - gg * sg), axis=-1)
-    table[..., 2] = np.max(np.maximum(np.abs(lm - gg * cg), np.abs(lm * cos_mu_max - gg * cg)) / v, axis=-1)
+    table[..., 2] = (np.max(np.maximum(np.abs(lm - gg * cg), np.abs(lm * cos_mu_max - gg * cg)) / v, axis=-1)
+                     * inv_jac_g[None, None, :])
     return table
 
 
@@ -201,14 +211,19 @@ def _fast_optimal_control(x, p, params, out):
     """Exact aero at any state: the candidate alpha and the bank maximising sign * p.f."""
     s, alphas = params[0], params[4]
     sign, cmax, mu_max = s[0], s[7], s[8]
-    v, sg, cg = x[1], math.sin(x[2]), math.cos(x[2])
+    gamma = _physical_about(x[2], s[13], s[14])
+    v, sg, cg = x[1], math.sin(gamma), math.cos(gamma)
     h = _physical(x[0], s[12])
+    q = np.empty(3)  # the physical costate: grid costate over the stretch Jacobians
+    q[0] = p[0] * _inv_jacobian(x[0], s[12])
+    q[1] = p[1]
+    q[2] = p[2] * _inv_jacobian(x[2], s[13])
     best = -1e300
     out[0], out[1] = alphas[0], 0.0
     for k in range(alphas.shape[0]):
         lm, dm, g = _exact_lift_drag_gravity(params[5], params[6], params[7], params[8], params[9], h, v, alphas[k])
-        level = sign * p[2] * lm >= 0.0
-        value = sign * _fast_objective(p, v, sg, cg, lm, dm, g, 1.0 if level else cmax)
+        level = sign * q[2] * lm >= 0.0
+        value = sign * _fast_objective(q, v, sg, cg, lm, dm, g, 1.0 if level else cmax)
         if value > best:
             best = value
             out[0] = alphas[k]
@@ -227,26 +242,30 @@ class FastRLV(System):
     the whole grid by default. control_mode "max" for the viability (SUPMIN) form,
     "min" for reach-avoid (the control drives the value down into the target).
     paper_grid = 5 searches the paper's 5 alphas; 0 the exact breakpoint set.
-    stretch_h_ft: the h axis is in grid coordinates xi = s asinh(h / s) (0: h itself)."""
+    stretch_h_ft: the h axis is in grid coordinates xi = s asinh(h / s) (0: h itself);
+    stretch_gamma_rad = (s, c): the gamma axis is in xi = s asinh((gamma - c) / s)."""
 
     def __init__(self, pm, grid, alpha_range_rad, mu_max_rad, control_mode="max", paper_grid=0, live=None,
-                 stretch_h_ft=0.0):
+                 stretch_h_ft=0.0, stretch_gamma_rad=(0.0, 0.0)):
         live = live_box(grid, grid.lo, grid.hi) if live is None else np.asarray(live, float)
         alphas = candidate_alphas(pm.alpha_bp_deg, *alpha_range_rad, paper_grid=paper_grid)
         xi_nodes, v_nodes, g_nodes = grid.coordinate_vectors
         lift, drag, g = aero_node_tables(pm, to_physical(xi_nodes, stretch_h_ft), v_nodes, alphas)
-        sin_g, cos_g = np.sin(g_nodes), np.cos(g_nodes)
+        gamma_nodes = to_physical(g_nodes, *stretch_gamma_rad)
+        sin_g, cos_g = np.sin(gamma_nodes), np.cos(gamma_nodes)
         inv_jac_h = inverse_jacobians(grid, 0, stretch_h_ft)
-        diss = _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, math.cos(mu_max_rad), inv_jac_h)
+        inv_jac_g = inverse_jacobians(grid, 2, stretch_gamma_rad[0])
+        diss = _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, math.cos(mu_max_rad), inv_jac_h, inv_jac_g)
         sign = 1.0 if control_mode == "max" else -1.0
         scalars = np.array([sign, grid.lo[0], grid.spacing[0], grid.shape[0], grid.lo[1],
                             grid.spacing[1], grid.shape[1], math.cos(mu_max_rad), mu_max_rad,
-                            grid.lo[2], grid.spacing[2], grid.shape[2], stretch_h_ft])
+                            grid.lo[2], grid.spacing[2], grid.shape[2], stretch_h_ft, *stretch_gamma_rad])
         super().__init__(
             name="rlv-fast", ndim=3, n_controls=2, n_disturbances=0, control_mode=control_mode,
-            params=(scalars, lift, drag, g, alphas) + aero_arrays(pm) + (sin_g, cos_g, diss, live, inv_jac_h),
+            params=(scalars, lift, drag, g, alphas) + aero_arrays(pm) + (sin_g, cos_g, diss, live, inv_jac_h, inv_jac_g),
             parameters=dict(alphas_rad=alphas.tolist(), mu_max_rad=float(mu_max_rad),
-                            paper_grid=int(paper_grid), stretch_h_ft=float(stretch_h_ft)),
+                            paper_grid=int(paper_grid), stretch_h_ft=float(stretch_h_ft),
+                            stretch_gamma_rad=[float(v) for v in stretch_gamma_rad]),
             dynamics=_fast_dynamics, hamiltonian=_fast_hamiltonian,
             optimal_control=_fast_optimal_control, optimal_disturbance=_no_disturbance,
             dissipation=_fast_dissipation)

@@ -86,6 +86,8 @@ SCHEMA = {
         "sixd_max_altitude_ft": _f(3000.0, 500.0, 60000.0, "ceiling of the 6D check's domain (the decomposition covers the full domain)"),
         "altitude_stretch_ft": _f(1000.0, 0.0, 100000.0, "reach-avoid grids are uniform in s asinh(h / s): cells of about dh near the runway, growing as sqrt(1 + (h/s)^2) above; 0 = uniform (the paper's grids are always uniform)"),
         "position_stretch_ft": _f(500.0, 0.0, 100000.0, "the same stretch for x and y around the touchdown box; 0 = uniform"),
+        "gamma_stretch_deg": _f(3.0, 0.0, 90.0, "reach-avoid fast grid: gamma is stretched like altitude, finest around gamma_stretch_centre_deg, so that the touchdown flight-path angles are resolved; 0 = uniform"),
+        "gamma_stretch_centre_deg": _f(-2.0, -60.0, 60.0, "where the gamma stretch is finest (a touchdown glide angle)"),
         "scheme": Key("str", "weno5", ("first_order", "eno2", "eno3", "weno5"), "upwind scheme of the fast and slow problems"),
         "sixd_scheme": Key("str", "first_order", ("first_order", "eno2", "eno3", "weno5"), "upwind scheme of the 6D check"),
         "cfl": _f(0.75, 0.05, 1.0, "CFL number"),

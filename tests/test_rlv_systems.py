@@ -36,11 +36,13 @@ def _brute(system, x, p, controls, disturbances):
     return sign * best
 
 
-@pytest.mark.parametrize("mode, stretch", [("max", 0.0), ("min", 0.0), ("min", 800.0)])
-def test_fast_hamiltonian_is_the_optimum_over_the_control_box(mode, stretch):
+@pytest.mark.parametrize("mode, stretch, gamma_stretch", [("max", 0.0, (0.0, 0.0)), ("min", 0.0, (0.0, 0.0)),
+                                                          ("min", 800.0, (0.05, -0.035))])
+def test_fast_hamiltonian_is_the_optimum_over_the_control_box(mode, stretch, gamma_stretch):
     top = to_grid(35000.0, stretch)
-    grid = Grid([0.0, 150 * FPS_PER_KT, -1.0], [top, 300 * FPS_PER_KT, 1.0], (12, 10, 11))
-    system = FastRLV(PM, grid, ALPHA, MU, control_mode=mode, stretch_h_ft=stretch)
+    g_lo, g_hi = (float(to_grid(g, *gamma_stretch)) for g in (-1.0, 1.0))
+    grid = Grid([0.0, 150 * FPS_PER_KT, g_lo], [top, 300 * FPS_PER_KT, g_hi], (12, 10, 11))
+    system = FastRLV(PM, grid, ALPHA, MU, control_mode=mode, stretch_h_ft=stretch, stretch_gamma_rad=gamma_stretch)
     alphas = system.params[4]
     controls = [(a, m) for a in alphas for m in np.linspace(-MU, MU, 41)]
     for x in _nodes(grid, 25):
