@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from testbed.atmosphere import density_speed_of_sound
 from testbed.errors import InputError
 from testbed.geodesy import Runway, RunwayFrame
 
@@ -173,7 +174,7 @@ class RLVSim:
         lo, hi = ALPHA_TABLE_DEG
         if not lo <= math.degrees(alpha0) <= hi:
             raise InputError(f"initial alpha = {math.degrees(alpha0):.1f} deg is outside the aero table's alpha range [{lo}, {hi}] deg")
-        a = _iso_sound_speed(self.frame.elevation_ft + h)
+        _rho, a = density_speed_of_sound(self.frame.elevation_ft + h)
         mach = v / a
         if not MACH_TABLE[0] <= mach <= MACH_TABLE[1]:
             raise InputError(f"initial state: V = {v:.1f} ft/s is Mach {mach:.3f} at h = {h:.0f} ft, outside the aero table's Mach range {list(MACH_TABLE)}")
@@ -293,9 +294,3 @@ class RLVSim:
                          sink_rate=before.sink_rate + f * (after.sink_rate - before.sink_rate),
                          first_contact=kind)
 
-
-def _iso_sound_speed(h_msl_ft):
-    """Speed of sound (ft/s) of the 1976 standard atmosphere below 36,089 ft (troposphere)
-    and constant above; used only to check an initial state against the Mach table."""
-    t_rankine = 518.67 - 0.00356616 * min(h_msl_ft, 36089.24)
-    return math.sqrt(1.4 * 1716.557 * t_rankine)

@@ -1,7 +1,6 @@
 """The JSBSim RLV: frames, attitude loop, wind, touchdown and bad input, flying the real rlv.xml."""
 
 import math
-import shutil
 
 import numpy as np
 import pytest
