@@ -5,8 +5,21 @@ compile time (the first solve minus a compiled one; with a fresh numba cache dir
 ``--warm-cache``), RK steps, grid-point updates per second (points x steps / seconds; each step is
 one stage evaluation per RK stage), the peak resident memory of the process (compilation
 included) and the peak of the solver's own numpy allocations in units of one value array
-(tracemalloc; the design bound is 6). With ``--json`` the last line is a JSON list, one object
-per case. Add a case with a function returning a ``Case`` decorated ``@case("name")``.
+(tracemalloc; the design bound is 6). With ``--json`` each case prints one JSON object on one
+line as it finishes, so a run of one case ends with its object. Add a case with a function
+returning a ``Case`` decorated ``@case("name")``.
+
+The envelope cases (issue 4's Performance section) run what ``testbed.envelope`` runs:
+``fast-paper`` (the paper's fast problem, 30^3, 5 x 5 controls, T = 6 s) and ``slow-paper``
+(30^4, T = 20 s, after a real fast solve for its pseudo-controls) time the one ``reach.solve``
+call of that problem, intercepted from ``envelope.compute``; ``reach-avoid`` times one
+``envelope.compute`` at 30^3 and 30^4 (seconds: the fast plus the slow stage, to
+convergence; wall_seconds adds the set-up); ``sixd`` one ``envelope.compute_sixd`` at 15^6.
+compile_seconds is a first pass over the same case at 8 points per axis (6 on most axes
+for sixd) minus a second one. The real grid is measured after that (median of --repeats
+when one solve takes under 10 s, else once). ``--grid N`` or ``--grid N,N,...``
+(repeatable: one per problem of the case, fast then slow) overrides the grids;
+``--scenario`` the scenario (default: the schema's defaults, the paper's flight domain).
 
 FLOP count per point and RK stage (a multiply and an add count 2 whether fused or not; abs,
 min, max, floor and selects count 0), from the kernel source:
@@ -43,6 +56,8 @@ def _parse():
     p.add_argument("--repeats", type=int, default=5, help="timed solves per case (median reported)")
     p.add_argument("--warm-cache", action="store_true", help="use numba's on-disk cache (compile time = load time)")
     p.add_argument("--no-reference", action="store_true", help="skip the hj_reachability comparison")
+    p.add_argument("--grid", action="append", help="envelope cases: grid of the case's next problem (N or N,N,...)")
+    p.add_argument("--scenario", help="envelope cases: scenario file (default: the schema's defaults)")
     return p.parse_args()
 
 
@@ -199,15 +214,154 @@ def _peak_rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+# The envelope cases ------------------------------------------------------------------------------
+
+class EnvelopeCase(NamedTuple):
+    formulation: str
+    grids: dict            # scenario [envelope] grid keys -> default sizes, in solve order
+    target_seconds: float
+    target_peak_rss_mb: Optional[float] = None
+
+
+ENVELOPE_CASES = {
+    "fast-paper": EnvelopeCase("paper", {"fast_grid": [30] * 3}, 0.2),
+    "slow-paper": EnvelopeCase("paper", {"slow_grid": [30] * 4}, 30.0),
+    "reach-avoid": EnvelopeCase("reach-avoid", {"fast_grid": [30] * 3, "slow_grid": [30] * 4}, 120.0),
+    "sixd": EnvelopeCase("reach-avoid", {"sixd_grid": [15] * 6}, 1800.0, 12 * 1024.0),
+}
+
+
+class _Enough(Exception):
+    pass
+
+
+def _envelope_problem(case, scenario_path, grids):
+    """The envelope Problem of a case: the scenario with the case's formulation and grids."""
+    import dataclasses
+
+    from testbed import envelope, scenario
+    problem = envelope.Problem.from_scenario(scenario.load(scenario_path or _default_scenario()))
+    spec = dict(problem.spec, formulation=case.formulation, sixd_grid=[])
+    spec.update(grids)
+    return dataclasses.replace(problem, spec=spec)
+
+
+def _default_scenario():
+    path = os.path.join(tempfile.mkdtemp(prefix="bench-envelope-"), "default.toml")
+    with open(path, "w") as f:
+        f.write("# the schema's defaults\n")
+    atexit.register(shutil.rmtree, os.path.dirname(path), ignore_errors=True)
+    return path
+
+
+def _quiet(message):
+    print(message, file=sys.stderr)
+
+
+def _intercepted(problem, count):
+    """The first `count` reach.solve calls envelope.compute makes for `problem`, as (args,
+    kwargs): the earlier ones are solved, the last only recorded, and compute stopped there."""
+    from testbed import envelope
+    calls, real = [], reach.solve
+
+    def solve(*a, **k):
+        calls.append((a, {name: v for name, v in k.items() if name != "progress"}))
+        if len(calls) == count:
+            raise _Enough
+        return real(*a, **k)
+
+    reach.solve = solve
+    try:
+        envelope.compute(problem, _quiet)
+    except _Enough:
+        pass
+    finally:
+        reach.solve = real
+    return calls[count - 1]
+
+
+def _measure(name, problem, repeats):
+    """{problem: (seconds, value function)} of one measurement of the case on `problem`.
+    paper cases: the one reach.solve call of that problem, median of repeats (once when a
+    solve takes over 10 s); reach-avoid: one envelope.compute, its fast and slow stage
+    times; sixd: one envelope.compute_sixd."""
+    from testbed import envelope
+    if name == "reach-avoid":
+        env = envelope.compute(problem, _quiet)
+        return {"fast": (env.meta["timings"]["fast_s"], env.fast), "slow": (env.meta["timings"]["slow_s"], env.slow)}
+    if name == "sixd":
+        vf, seconds = envelope.compute_sixd(problem, _quiet)
+        return {"sixd": (seconds, vf)}
+    a, k = _intercepted(problem, 1 if name == "fast-paper" else 2)
+    times = []
+    while len(times) < repeats and (not times or times[0] <= 10.0):
+        start = time.perf_counter()
+        vf = reach.solve(*a, **k)
+        times.append(time.perf_counter() - start)
+    return {name.split("-")[0]: (statistics.median(times), vf)}
+
+
+def _grid_override(texts, case):
+    grids = dict(case.grids)
+    for key, text in zip(case.grids, texts or []):
+        sizes = [int(v) for v in text.split(",")]
+        grids[key] = sizes * len(case.grids[key]) if len(sizes) == 1 else sizes
+    return grids
+
+
+def run_envelope_case(name, grid_texts, repeats, scenario_path):
+    case = ENVELOPE_CASES[name]
+    load_start = os.getloadavg()[0]
+    tiny = _envelope_problem(case, scenario_path, {k: [6, 8, 8, 6, 6, 6] if k == "sixd_grid" else [8] * len(v)
+                                                   for k, v in case.grids.items()})
+    passes = []
+    for _ in range(2):  # the first pass compiles (system set-up and solver kernels), the second does not
+        start = time.perf_counter()
+        _measure(name, tiny, 1)
+        passes.append(time.perf_counter() - start)
+    start = time.perf_counter()
+    measured = _measure(name, _envelope_problem(case, scenario_path, _grid_override(grid_texts, case)), repeats)
+    wall = time.perf_counter() - start
+    problems = {}
+    for key, (seconds, vf) in measured.items():
+        m = vf.metadata
+        problems[key] = dict(grid=list(vf.grid.shape), points=vf.grid.size, seconds=seconds, steps=m["steps"],
+                             horizon=m["horizon"], converged=m["converged"], scheme=m["scheme"],
+                             integrator=m.get("integrator"), precision=m["dtype"], cfl=m.get("cfl"),
+                             marched_in=m.get("marched_in"), point_updates_per_second=vf.grid.size * m["steps"] / seconds)
+    seconds = sum(p["seconds"] for p in problems.values())
+    one = next(iter(problems.values())) if len(problems) == 1 else None
+    peak = _peak_rss_mb()
+    return dict(case=name, formulation=case.formulation,
+                grid=one["grid"] if one else {k: p["grid"] for k, p in problems.items()},
+                points=sum(p["points"] for p in problems.values()), seconds=seconds,
+                compile_seconds=max(0.0, passes[0] - passes[1]), wall_seconds=wall,
+                cache="warm" if os.environ.get("NUMBA_CACHE_DIR") is None else "cold",
+                steps=sum(p["steps"] for p in problems.values()),
+                point_updates_per_second=sum(p["points"] * p["steps"] for p in problems.values()) / seconds,
+                peak_rss_mb=peak, problems=problems, threads=nb.get_num_threads(),
+                load_average_1min_start=load_start, load_average_1min=os.getloadavg()[0],
+                target_seconds=case.target_seconds, meets_time_target=seconds <= case.target_seconds,
+                target_peak_rss_mb=case.target_peak_rss_mb,
+                meets_memory_target=None if case.target_peak_rss_mb is None else peak <= case.target_peak_rss_mb)
+
+
 def main(args):
     names = args.case or list(CASES)
-    unknown = [n for n in names if n not in CASES]
+    unknown = [n for n in names if n not in CASES and n not in ENVELOPE_CASES]
     if unknown:
-        sys.exit(f"unknown case(s) {unknown}; known: {sorted(CASES)}")
-    results = []
+        sys.exit(f"unknown case(s) {unknown}; known: {sorted(CASES) + sorted(ENVELOPE_CASES)}")
     for name in names:
+        if name in ENVELOPE_CASES:
+            r = run_envelope_case(name, args.grid, args.repeats, args.scenario)
+            print(f"{name}: grid {r['grid']}: {r['seconds']:.3f} s after compilation (target {r['target_seconds']} s), "
+                  f"compile {r['compile_seconds']:.1f} s ({r['cache']} cache), {r['steps']} steps, "
+                  f"{r['point_updates_per_second'] / 1e6:.1f} M point updates/s, peak RSS {r['peak_rss_mb']:.0f} MB, "
+                  f"{r['threads']} threads, load {r['load_average_1min']:.2f}")
+            if args.json:
+                print(json.dumps(r), flush=True)
+            continue
         r = run_case(name, args.repeats, not args.no_reference)
-        results.append(r)
         line = (f"{name}: grid {r['grid']} {r['precision']} {r['scheme']}+{r['integrator']} cfl {r['cfl']}: "
                 f"{r['seconds']:.3f} s (median of {args.repeats}; min {r['seconds_min']:.3f}), "
                 f"compile {r['compile_seconds']:.1f} s ({r['cache']} cache), "
@@ -222,8 +376,8 @@ def main(args):
                   f"{ref['steps']} steps -> "
                   f"{ref['speedup']:.1f}x; "
                   f"max |dV| {ref['max_abs_difference']:.2e}, {ref['set_disagreements']} nodes on the other side of 0")
-    if args.json:
-        print(json.dumps(results))
+        if args.json:
+            print(json.dumps(r), flush=True)
 
 
 if __name__ == "__main__":

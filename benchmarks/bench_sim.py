@@ -78,12 +78,97 @@ def bench_pointmass(n_single, n_batch, repeats):
     return single_numba, single_python, batch
 
 
+def closed_loop_case(args):
+    """Closed-loop stepping against raw JSBSim, measured in this run: runs 0..runs-1 of the
+    scenario flown by testbed.flyrun.fly_run with the approach guidance, the safety
+    controller and MCAP logging of every guidance step; per repeat, JSBSim steps over the
+    runs' whole wall time (set-up, loop, log written and closed), and the share of it
+    inside JSBSim's own run(). The envelope comes from the cache ($GLIDEBACK_CACHE)."""
+    import dataclasses
+    import tempfile
+
+    from testbed import envelope, scenario
+    from testbed.flyrun import cache_dir, fly_run
+
+    scn = scenario.load(args.scenario)
+    raw = dict(scn.raw, guidance=dict(scn.raw["guidance"], nominal="approach"),
+               controller=dict(scn.raw["controller"], enabled=True), logging=dict(scn.raw["logging"], mcap=True, every_steps=1))
+    scn = dataclasses.replace(scn, raw=raw)
+    env, path, _ = envelope.compute_or_load(envelope.Problem.from_scenario(scn), cache_dir(), progress=lambda m: None)
+    rates, inside, outcomes = [], [], []
+    with tempfile.TemporaryDirectory() as out:
+        fly_run(scn, 0, out, env, path)  # warm-up: numba compilation
+        for _ in range(args.repeats):
+            rows = [fly_run(scn, k, out, env, path) for k in range(args.runs)]
+            wall = sum(r["wall_s"] for r in rows)
+            rates.append(sum(r["steps"] for r in rows) / wall)
+            inside.append(sum(r["jsbsim_s"] for r in rows) / wall)
+            outcomes = [r["outcome"] for r in rows]
+    raw_rate = bench_steps(args.steps, args.repeats, raw=True)
+    closed = statistics.median(rates)
+    return {"case": "closed-loop", "scenario": scn.name, "runs_per_repeat": args.runs, "outcomes": outcomes,
+            "sim_rate_hz": raw["sim"]["rate_hz"], "guidance_rate_hz": raw["guidance"]["rate_hz"],
+            "jsbsim_raw_steps_per_second": round(raw_rate), "closed_loop_steps_per_second": round(closed),
+            "closed_loop_fraction_of_raw": round(closed / raw_rate, 3),
+            "closed_loop_wall_fraction_in_jsbsim": round(statistics.median(inside), 3),
+            "repeats": args.repeats, "statistic": "median"}
+
+
+def controller_case(args):
+    """One safety-controller decision (margin, gradient and optimal command: what
+    SafetyController.decide computes every call), side by side with the plain margin query
+    Envelope.margin(state) and the worst-wind query, each timed call by call over
+    --decisions random states inside the flight domain (on the grids) of the scenario's
+    envelope (from the cache, $GLIDEBACK_CACHE), after a warm-up; medians in microseconds."""
+    from testbed import envelope, scenario
+    from testbed.flyrun import cache_dir
+    from testbed.safety import SafetyController
+
+    scn = scenario.load(args.scenario)
+    c = scn.raw["controller"]
+    problem = envelope.Problem.from_scenario(scn)
+    env, _path, _ = envelope.compute_or_load(problem, cache_dir(), progress=lambda m: None)
+    controller = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"])
+    d = scn.domain
+    ceiling = problem.spec["sixd_max_altitude_ft"] if c["source"] == "6d" else d.max_altitude_ft
+    states = np.random.default_rng(0).uniform(
+        [0.0, d.min_x_ft, -d.max_abs_y_ft, d.min_speed_fps, d.min_gamma_rad, -math.pi],
+        [ceiling, d.max_x_ft, d.max_abs_y_ft, d.max_speed_fps, d.max_gamma_rad, math.pi], (args.decisions, 6))
+
+    def per_call_us(call):
+        call(states[0])  # warm-up: numba compilation
+        clock, times = time.perf_counter, []
+        for s in states:
+            t0 = clock()
+            call(s)
+            times.append(clock() - t0)
+        return statistics.median(times) * 1e6
+
+    decide_us = per_call_us(lambda s: controller.decide(0.0, s, 0.1, 0.0))
+    margin_us = per_call_us(lambda s: env.margin(s, c["source"]))
+    wind_us = per_call_us(controller.worst_wind)
+    return {"case": "controller", "scenario": scn.name, "source": c["source"], "decisions": args.decisions,
+            "decision_us": round(decide_us, 2), "margin_query_us": round(margin_us, 2),
+            "worst_wind_us": round(wind_us, 2), "decision_target_us": 20.0, "numba_threads": nb.get_num_threads(), "statistic": "median"}
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print only the JSON result line")
+    parser.add_argument("--case", choices=("sim", "closed-loop", "controller"), default="sim", help="sim: raw JSBSim, the wrapper and the point-mass model; closed-loop: fly_run against raw JSBSim; controller: one safety-controller decision against the plain margin query")
     parser.add_argument("--steps", type=int, default=12000, help="JSBSim steps per repeat (12,000 = 100 s of flight)")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--scenario", default="scenarios/quickstart.toml", help="closed-loop: the scenario whose runs are flown; controller: whose envelope is queried")
+    parser.add_argument("--runs", type=int, default=3, help="closed-loop: runs per repeat")
+    parser.add_argument("--decisions", type=int, default=20000, help="controller: random states timed, one decision each")
     args = parser.parse_args()
+    if args.case in ("closed-loop", "controller"):
+        result = (closed_loop_case if args.case == "closed-loop" else controller_case)(args)
+        if not args.json:
+            for k, v in result.items():
+                print(f"{k:45s} {v}")
+        print(json.dumps(result))
+        return
     raw = bench_steps(args.steps, args.repeats, raw=True)
     wrapped = bench_steps(args.steps, args.repeats, raw=False)
     single_numba, single_python, batch = bench_pointmass(2_000_000, 1_000_000, args.repeats)

@@ -50,7 +50,8 @@ class SolverSettings:
 
 
 def solve(system, grid, values, horizon, formulation="brt", scheme="weno5", integrator="tvd_rk3", cfl=0.75,
-          dissipation="llf", dtype="float32", converge=None, constraint=None, times=None, settings=None):
+          dissipation="llf", dtype="float32", converge=None, constraint=None, times=None, settings=None,
+          progress=None):
     """Solve the HJ(I) PDE for ``system`` on ``grid`` from the terminal values ``values`` (at t = 0).
 
     horizon: time units to integrate backward (the result is V(., -horizon)), or None to run to
@@ -58,7 +59,9 @@ def solve(system, grid, values, horizon, formulation="brt", scheme="weno5", inte
     first. formulation: ``brs``, ``brt``, ``viability`` or ``reach_avoid`` (then ``values`` is the
     target l and ``constraint`` the constraint g, same shape). times: optional increasing durations
     in (0, horizon] at which to store slices of V (at t = -duration). ``settings`` (a
-    SolverSettings) overrides scheme, integrator, cfl, dissipation and dtype.
+    SolverSettings) overrides scheme, integrator, cfl, dissipation and dtype. progress: optional
+    callable(elapsed, end, steps, change), called after each convergence window (change: the
+    window's largest value change) or, without convergence, every 2 % of the horizon (change None).
     Returns a ValueFunction whose ``values`` has the grid's shape and dtype ``dtype``.
     """
     settings = settings or SolverSettings(scheme, integrator, dissipation, float(cfl), np.dtype(dtype).name)
@@ -93,7 +96,7 @@ def solve(system, grid, values, horizon, formulation="brt", scheme="weno5", inte
     snapshot = u.ravel().copy() if converge is not None else None
     flat = u.ravel()
 
-    elapsed, steps, converged, window_start = 0.0, 0, None, 0.0
+    elapsed, steps, converged, window_start, reported = 0.0, 0, None, 0.0, 0.0
     slices, slice_times = [], []
     started = _time.perf_counter()
     while elapsed < end:
@@ -108,8 +111,13 @@ def solve(system, grid, values, horizon, formulation="brt", scheme="weno5", inte
         if len(slices) < times.size and elapsed >= times[len(slices)]:
             slices.append(u.copy())
             slice_times.append(-elapsed)
+        if progress is not None and converge is None and elapsed >= reported + 0.02 * end:
+            reported = elapsed
+            progress(elapsed, end, steps, None)
         if converge is not None and elapsed >= window_start + converge.window:
             change = convergence.max_abs_difference(flat, snapshot, max(1, min(flat.size, 8 * nb.get_num_threads())))
+            if progress is not None:
+                progress(elapsed, end, steps, float(change))
             if change < converge.tolerance:
                 converged = True
                 break

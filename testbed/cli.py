@@ -41,6 +41,12 @@ def _glide(args):
     return 0 if landed else 1
 
 
+def _envelope(args):
+    from testbed.envelope_cli import run
+
+    return run(args)
+
+
 def build_parser():
     parser = argparse.ArgumentParser(
         prog="glideback",
@@ -59,7 +65,68 @@ def build_parser():
     glide.add_argument("--wind-y-fps", type=float, default=5.0, help="steady crosswind, ft/s (positive: towards the right)")
     glide.add_argument("--time-limit-s", type=float, default=600.0, help="give up after this simulated time, s")
     glide.set_defaults(run=_glide)
+    env = sub.add_parser("envelope", help="compute (or load from the cache) a scenario's envelope, write it and its figures")
+    env.add_argument("scenario", help="scenario file (TOML)")
+    env.add_argument("--out", help="output directory (default runs/<scenario name>/envelope)")
+    env.add_argument("--convergence", action="store_true", help="also run the grid-convergence study")
+    env.add_argument("--fast-sizes", default="30,45,60,90", help="convergence: fast grid sizes, points per axis, comma-separated")
+    env.add_argument("--slow-sizes", default="20,30,40", help="convergence: slow grid sizes, points per axis, comma-separated")
+    env.add_argument("--no-figures", action="store_true", help="skip the figures (and the calm-wind envelope they need)")
+    env.set_defaults(run=_envelope)
+    camp = sub.add_parser("campaign", help="fly a scenario's Monte-Carlo campaign into a results store, then write its report")
+    camp.add_argument("scenario", help="scenario file (TOML)")
+    camp.add_argument("--out", help="output folder (default runs/<scenario name>)")
+    camp.add_argument("--workers", type=int, help="local worker processes (default: one per CPU; 1 flies in this process)")
+    camp.add_argument("--scheduler", metavar="ADDRESS", help="fly on the Dask cluster of this scheduler (e.g. tcp://host:8786) instead")
+    camp.add_argument("--resume", action="store_true", help="continue the campaign in --out: fly only the runs not yet stored")
+    camp.set_defaults(run=_campaign)
+    rep = sub.add_parser("report", help="rebuild summary.json, summary.md and the plots of a campaign folder from its store")
+    rep.add_argument("dir", help="the campaign's output folder")
+    rep.add_argument("--csv", action="store_true", help="also export the store to results.csv")
+    rep.set_defaults(run=_report)
+    fly = sub.add_parser("fly", help="fly run K of a scenario in JSBSim, closed loop, log it to MCAP and rerun, and print its touchdown figures")
+    fly.add_argument("scenario", help="scenario file (TOML)")
+    fly.add_argument("--run", dest="run_index", type=int, required=True, metavar="K", help="the run index: its initial state and wind are drawn from the scenario's seed and K")
+    fly.add_argument("--out", help="output folder for run.mcap and run.rrd (default runs/<scenario name>/run-K)")
+    fly.set_defaults(run=_fly)
+    view = sub.add_parser("view", help="open a rerun recording (.rrd) in the rerun viewer")
+    view.add_argument("file", help="the .rrd file")
+    view.set_defaults(run=_view)
+    rec = sub.add_parser("recover", help="rewrite the readable messages of a truncated or damaged MCAP file (e.g. a killed run's .part) into a new, valid MCAP file")
+    rec.add_argument("file", help="the damaged MCAP file")
+    rec.add_argument("--out", help="the new file (default <name>.recovered.mcap beside it)")
+    rec.set_defaults(run=_recover)
     return parser
+
+
+def _recover(args):
+    from testbed.recover import cli
+
+    return cli(args)
+
+
+def _fly(args):
+    from testbed.flyrun import fly_command
+
+    return fly_command(args)
+
+
+def _view(args):
+    from testbed.flyrun import view_command
+
+    return view_command(args)
+
+
+def _campaign(args):
+    from testbed.campaign import cli
+
+    return cli(args)
+
+
+def _report(args):
+    from testbed.report import cli
+
+    return cli(args)
 
 
 def main(argv=None):

@@ -6,27 +6,35 @@ Two formulations (scenario key [envelope] formulation):
   (testbed.constraints), a 5 x 5 control grid, and grids exactly on the flight domain.
   Safe set {V >= 0}. As ERRATA.md says, a glider cannot stay aloft, so this kernel only
   means "no constraint is violated for the horizon"; it reproduces the paper's setup.
-- "reach-avoid" (default): the capture basin of the touchdown set. Fast: from (h, V,
-  gamma), reach h = 0 with sink <= max_sink and V in the touchdown speed band while
-  staying in the flight domain. Slow: from (h, x, y, psi), with pseudo-controls (V, gamma)
-  from the fast basin at each altitude, reach h = 0 inside the touchdown box with
-  |psi| <= psi_half while staying in the domain, for every wind in the bound. Computed
-  to convergence (no horizon), control minimising; the basin is {V <= 0}.
-  Boundary at h = 0: the grid extends two cells below the runway, where the dynamics
+- "reach-avoid" (default): the capture basin of the touchdown set, for every wind in the
+  bound. Fast: from (h, V, gamma), reach h = 0 with sink <= max_sink and V in the
+  touchdown speed band while staying in the flight domain; solved to convergence (no
+  horizon), the control minimising; the basin is {V <= 0}. Slow: from (h, x, y, psi),
+  with descending pseudo-controls (V, gamma) from the fast basin at each height
+  (`pseudo_controls`), reach h = 0 inside the touchdown box with |psi| <= psi_half while
+  staying in the domain; since every pseudo-control descends, the height is the clock and
+  the slow value is marched upward from h = 0 (`slow_by_height`), so no h grid smears the
+  touchdown box.
+  Boundary at h = 0: the fast grid extends two cells below the runway, where the dynamics
   stop (touchdown ends the flight: f = 0 for h < 0, so the value there is its terminal
   one). There the target is the touchdown set and the constraint excludes everything
   else (g > 0 below h = 0 outside the target), so a trajectory that reaches the ground
   outside the touchdown limits fails and one that reaches it inside succeeds; no
-  boundary condition of the PDE decides it. The reach-avoid basin therefore means what it claims: the states from which, for
-  every admissible wind, some control lands within the limits without leaving the domain
-  (up to the grid's resolution and the time-scale decomposition).
+  boundary condition of the PDE decides it. The slow march starts from the box itself at
+  h = 0. The basin therefore means what it claims: the states from which, for every
+  admissible wind, some control lands within the limits without leaving the domain (up
+  to the grids' resolution and the time-scale decomposition, which the 6D check measures).
 - The direct 6D check is always reach-avoid, on a lower ceiling (scenario key
   sixd_max_altitude_ft), with the same target, constraint and winds.
 
-The margin of a state is the envelope value made positive inside, in the dimensionless
-measure of testbed.constraints (1 = the domain's half-extent along the nearest axis).
-For the decomposition it is min(fast margin at (h, V, gamma), slow margin at (h, x, y,
-psi)); for 6D the 6D value.
+The margin of a state is the envelope value made positive inside. The fast margin's unit
+near the ground is the sink-rate limit (20 ft/s: 0.3 = touches down with 6 ft/s of sink
+and of speed to spare; the problem is solved in the domain's units and rescaled, exactly,
+since the Hamiltonian is positively homogeneous in the costate); the slow margin's unit near the ground is the
+touchdown box's tolerances (`tolerances`: 0.3 = lands with 30 % of the box and heading
+tolerances to spare in the worst case), its domain constraint in the same unit. For
+the decomposition the margin is min(fast margin at (h, V, gamma), flare limit, slow margin
+at (h, x, y, psi)) (testbed.queries); for 6D the 6D value.
 
 Files: one .npz holding every value function's arrays, their metadata and the cache key
 as JSON, loaded with allow_pickle=False (never executing code), with a content hash
@@ -41,18 +49,22 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 import reach
 from reach.specialize import PACKAGE_DIGEST
+from testbed import queries
 from testbed.constraints import l_fast, l_slow, wrap_angle
 from testbed.errors import InputError
-from testbed.pointmass import lift_drag_gravity, make_params
-from testbed.rlv_systems import FastRLV, SixDRLV, SlowRLV, candidate_alphas, turn_rate_bound
+from testbed.aero import alpha_for_lift_coefficient
+from testbed.atmosphere import density_speed_of_sound
+from testbed.pointmass import PointMassParams, lift_drag_gravity, make_params
+from testbed.rlv_systems import FastRLV, SixDRLV, SlowRLV, candidate_alphas, glide_band, turn_rate_bound
 from testbed.stretch import to_grid, to_physical
 from testbed.vehicle import load_vehicle
 from testbed.winds import load_profile
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 _TESTBED_FILES = ("envelope.py", "rlv_systems.py", "constraints.py", "pointmass.py", "aero.py", "atmosphere.py", "winds.py")
 
 
@@ -118,17 +130,31 @@ def _axis(lo, hi, n, pad_lo, pad_hi):
     return lo - pad_lo * step, hi + pad_hi * step
 
 
+def _axis_through_zero(lo, hi, n, pad):
+    """(lo, hi) of an axis of n nodes, lo < 0 < hi, with a node exactly at 0 (the touchdown
+    box's centre, so the box holds a node however coarse the grid) and at least pad nodes
+    beyond lo and hi: the cells are widened just enough for lo and hi to fit."""
+    cells = n - 1 - 2 * pad
+    if cells < 2:  # too few nodes to put one at 0 between lo and hi
+        return _axis(lo, hi, n, pad, pad)
+    left = min(max(round(cells * -lo / (hi - lo)), 1), cells - 1)  # cells between lo and 0
+    step = max(-lo / left, hi / (cells - left))
+    return -(left + pad) * step, (cells - left + pad) * step
+
+
 def stretches(problem, names, reach_avoid, stretch_gamma=False):
     """(scale, centre) of the stretch (testbed.stretch) of each named axis on reach-avoid
     grids: h from altitude_stretch_ft and x, y from position_stretch_ft (centre 0), and
-    with stretch_gamma (the fast problem) gamma from gamma_stretch_deg around
-    gamma_stretch_centre_deg; (0, 0) for every other axis and for the paper's grids."""
+    with stretch_gamma (the fast problem) h from fast_altitude_stretch_ft and gamma from
+    gamma_stretch_deg around gamma_stretch_centre_deg; (0, 0) for every other axis and for
+    the paper's grids."""
     if not reach_avoid:
         return tuple((0.0, 0.0) for _ in names)
     spec = problem.spec
     maps = dict(h=(spec["altitude_stretch_ft"], 0.0), x=(spec["position_stretch_ft"], 0.0),
                 y=(spec["position_stretch_ft"], 0.0))
-    if stretch_gamma:
+    if stretch_gamma:  # the fast problem
+        maps["h"] = (spec["fast_altitude_stretch_ft"], 0.0)
         maps["gamma"] = (math.radians(spec["gamma_stretch_deg"]), math.radians(spec["gamma_stretch_centre_deg"]))
     return tuple(tuple(float(v) for v in maps.get(name, (0.0, 0.0))) for name in names)
 
@@ -151,7 +177,7 @@ def _bounds(problem, names, shape, reach_avoid, ceiling_ft=None, stretch_gamma=F
             continue
         a, b = (float(to_grid(v, s, c)) for v in ranges[name])
         pad = PAD_CELLS if reach_avoid else 0
-        a, b = _axis(a, b, n, pad, pad)
+        a, b = _axis_through_zero(a, b, n, pad) if reach_avoid and name in ("x", "y") else _axis(a, b, n, pad, pad)
         lo.append(a), hi.append(b)
     return lo, hi
 
@@ -203,23 +229,39 @@ def _below_runway(problem, h, dh):
     return -(h + 0.5 * dh) / problem.domain.scales()[0]
 
 
+def tolerances(touchdown):
+    """The touchdown box's own scales (x ft, y ft, psi rad): its half-sizes and the heading
+    limit. The slow target's terms are divided by them, so a slow value of -0.3 means
+    "touches down with at least 30 % of the box and heading tolerances to spare" in the
+    worst case. (The flight-domain terms keep the domain's half-extents.)"""
+    t = touchdown
+    return t.x_half_ft, t.y_half_ft, t.psi_half_rad
+
+
 def _touchdown_fast(problem, h, V, gamma, dh):
     """Positive inside the fast touchdown set: below the runway, sink within limits, speed
-    in band."""
+    in band. The sink and speed terms are divided by the domain's speed half-range (not
+    by their tolerances, `tolerances`): a target six times steeper than the flight
+    domain's terms kept the WENO5 fast solution from settling."""
     _sh, _sx, _sy, sv, _sg, _sp = problem.domain.scales()
     t = problem.touchdown
     return np.minimum.reduce(np.broadcast_arrays(
-        _below_runway(problem, h, dh), (V * np.sin(gamma) + t.max_sink_fps) / sv, (V - t.min_speed_fps) / sv, (t.max_speed_fps - V) / sv))
+        _below_runway(problem, h, dh), (V * np.sin(gamma) + t.max_sink_fps) / sv, (V - t.min_speed_fps) / sv,
+        (t.max_speed_fps - V) / sv))
+
+
+def _touchdown_box(touchdown, x, y, psi):
+    """Positive inside the touchdown box and heading limit, in units of their tolerances."""
+    t = touchdown
+    tx, ty, tp = tolerances(t)
+    return np.minimum.reduce(np.broadcast_arrays((t.x_half_ft - np.abs(x)) / tx, (t.y_half_ft - np.abs(y)) / ty,
+                                                 (t.psi_half_rad - np.abs(wrap_angle(psi))) / tp))
 
 
 def _touchdown_slow(problem, h, x, y, psi, dh):
     """Positive inside the slow touchdown set: below the runway inside the touchdown box
     and heading limits."""
-    _sh, sx, sy, _sv, _sg, sp = problem.domain.scales()
-    t = problem.touchdown
-    return np.minimum.reduce(np.broadcast_arrays(
-        _below_runway(problem, h, dh), (t.x_half_ft - np.abs(x)) / sx, (t.y_half_ft - np.abs(y)) / sy,
-        (t.psi_half_rad - np.abs(wrap_angle(psi))) / sp))
+    return np.minimum(_below_runway(problem, h, dh), _touchdown_box(problem.touchdown, x, y, psi))
 
 
 def _domain_fast(problem, h, V, gamma, touchdown, ceiling_ft, dh):
@@ -242,6 +284,15 @@ def _domain_slow(problem, h, x, y, touchdown, ceiling_ft, dh):
 
 # The envelope ------------------------------------------------------------------------------------
 
+def flare_limit(record):
+    """(point-mass params, alpha_max rad, max sink ft/s) for testbed.queries.flare_margin
+    from an envelope's meta["flare"]."""
+    pm = record["point_mass"]
+    params = PointMassParams(float(pm["S_over_m"]), *(np.array(pm[k], float) for k in ("alpha_bp_deg", "mach_bp", "CL", "CD")),
+                             float(pm["runway_elevation_ft"]), int(pm["atmosphere"]))
+    return params, float(record["alpha_max_rad"]), float(record["max_sink_fps"])
+
+
 class Envelope:
     """Value functions of the fast and slow problems (and optionally 6D) with their
     metadata; margin and membership of states (h, x, y, V, gamma, psi) in ft, ft/s, rad."""
@@ -253,8 +304,19 @@ class Envelope:
         stretch = self.meta.get("stretch", {})
         self._maps = [tuple(stretch.get(k, (0.0, 0.0))) for k in ("h", "x", "y")]
         self._gamma_map = tuple(stretch.get("gamma", (0.0, 0.0)))
+        self._fast_h_map = tuple(stretch.get("fast_h", self._maps[0]))
         self._fast_point, self._slow_point = np.empty(3), np.empty(4)
-        self._grad3, self._grad4 = np.empty(3), np.empty(4)
+        self._grad3, self._grad4, self._work = np.empty(3), np.empty(4), np.empty(8)
+        # reach-avoid: the fast margin is capped by the flare limit (testbed.queries)
+        self._flare = flare_limit(self.meta["flare"]) if "flare" in self.meta else None
+        # reach-avoid: the slow value is read on its height levels along the flight path
+        # (testbed.queries); the paper's slow value is interpolated in h
+        self._by_height = "marched_in" in slow.metadata
+        if self._by_height:
+            table = self.meta["wind_bound_table"]
+            self._slow_args = (queries.lookup_args(slow), to_physical(slow.grid.coordinate_vectors[0], *self._maps[0]),
+                               np.array([m[0] for m in self._maps]), np.array(table["altitude_ft"], float),
+                               np.array(table["bounds"], float))
 
     @property
     def formulation(self):
@@ -262,10 +324,10 @@ class Envelope:
 
     def grid_state(self, state, gamma=False):
         """States (..., 6) in the value functions' grid coordinates: h, x, y stretched, and
-        with gamma=True gamma too (the fast problem's grid)."""
+        with gamma=True gamma too and h on the fast problem's stretch (the fast grid)."""
         g = np.array(state, dtype=np.float64)
         for k in range(3):
-            g[..., k] = to_grid(g[..., k], *self._maps[k])
+            g[..., k] = to_grid(g[..., k], *(self._fast_h_map if gamma and k == 0 else self._maps[k]))
         if gamma:
             g[..., 4] = to_grid(g[..., 4], *self._gamma_map)
         return g
@@ -280,17 +342,29 @@ class Envelope:
             return -self.sixd.value(self.grid_state(s))  # the 6D check is reach-avoid: inside is V <= 0
         if s.ndim == 1:
             (sh, _), (sx, _), (sy, _), (sg, cg) = self._maps[0], self._maps[1], self._maps[2], self._gamma_map
+            fh = self._fast_h_map[0]
             h = sh * math.asinh(s[0] / sh) if sh > 0 else s[0]
-            self._fast_point[0], self._fast_point[1] = h, s[3]
+            self._fast_point[0], self._fast_point[1] = fh * math.asinh(s[0] / fh) if fh > 0 else s[0], s[3]
             self._fast_point[2] = sg * math.asinh((s[4] - cg) / sg) if sg > 0 else s[4]
             self._slow_point[0], self._slow_point[3] = h, s[5]
             self._slow_point[1] = sx * math.asinh(s[1] / sx) if sx > 0 else s[1]
             self._slow_point[2] = sy * math.asinh(s[2] / sy) if sy > 0 else s[2]
             vf = self.fast.value_and_gradient(self._fast_point, self._grad3)
-            vs = self.slow.value_and_gradient(self._slow_point, self._grad4)
-            return min(self._fast_sign * vf, self._slow_sign * vs)
+            if self._by_height:
+                vs, on = queries.slow_value(s, self._slow_args[0], *self._slow_args[1:], self._slow_point, self._grad4,
+                                            self._work)
+                vs = vs if on else math.nan
+            else:
+                vs = self.slow.value_and_gradient(self._slow_point, self._grad4)
+            margin = min(self._fast_sign * vf, self._slow_sign * vs)
+            return min(margin, queries.flare_margin(s, *self._flare)) if self._flare else margin
         fast = self._fast_sign * self.fast.value(self.grid_state(s, gamma=True)[:, [0, 3, 4]])
-        slow = self._slow_sign * self.slow.value(self.grid_state(s)[:, [0, 1, 2, 5]])
+        if self._flare:
+            fast = np.minimum(fast, queries.flare_margins(np.ascontiguousarray(s, dtype=np.float64), *self._flare))
+        if self._by_height:
+            slow = queries.slow_values(np.ascontiguousarray(s, dtype=np.float64), *self._slow_args, self._slow_sign)
+        else:
+            slow = self._slow_sign * self.slow.value(self.grid_state(s)[:, [0, 1, 2, 5]])
         return np.minimum(fast, slow)
 
     def inside(self, state, margin=0.0, source="decomposition"):
@@ -362,7 +436,7 @@ def load(path):
             raise ValueError(f"format {meta.get('format')!r}, expected {FORMAT_VERSION}")
         sixd = _value_function(data, "sixd") if "sixd__values" in data else None
         return Envelope(_value_function(data, "fast"), _value_function(data, "slow"), sixd, meta)
-    except (KeyError, ValueError, TypeError) as exc:
+    except (KeyError, ValueError, TypeError, AttributeError) as exc:
         raise InputError(f"{path}: not a valid envelope file: {exc}") from None
 
 
@@ -373,30 +447,92 @@ def _safe_mask(vf, points):
     return (v >= 0.0) if vf.metadata["set"] == "V >= 0" else (v <= 0.0)
 
 
+GLIDE_BANKS = 4  # bank angles 0 .. mu_max of the reach-avoid slow problem's glides
+FLARE_BANK_RAD = math.radians(15.0)  # the largest bank of a flare pseudo-control: enough to
+# hold the centreline in the bound's crosswind, not so much that a wing tip nears the runway
+
+
+def turn_rate(pm, h_ft, v_fps, bank_rad):
+    """psi_dot (rad/s) of a coordinated turn banked bank_rad at height h_ft and V: g tan(mu) / V."""
+    return lift_drag_gravity(pm, h_ft, v_fps, 0.0)[2] * math.tan(bank_rad) / v_fps
+
+
+def steady_glide(pm, h, v, mu, alpha_range):
+    """The quasi-steady glide at height h (ft) and airspeed V (ft/s) banked mu (rad): V' = 0
+    and gamma' = 0 give tan(gamma) = -D / (L cos mu) with L cos(mu) = m g cos(gamma).
+    Returns (gamma rad, psi_dot rad/s), or None when no alpha in alpha_range (rad) holds it."""
+    rho, a = density_speed_of_sound(h + pm.runway_elevation_ft)
+    q_s_m = 0.5 * rho * v * v * pm.S_over_m
+    gamma = 0.0
+    for _ in range(6):  # fixed point: gamma changes cos(gamma) by well under 1 %
+        g = lift_drag_gravity(pm, h, v, 0.0)[2]
+        cl = g * math.cos(gamma) / (math.cos(mu) * q_s_m)
+        alpha = alpha_for_lift_coefficient(cl, v / a, pm.alpha_bp_deg, pm.mach_bp, pm.CL)
+        if not alpha_range[0] <= alpha <= alpha_range[1]:
+            return None
+        lift, drag, g = lift_drag_gravity(pm, h, v, alpha)
+        if lift * math.cos(mu) < 0.999 * g * math.cos(gamma):
+            return None  # beyond the table's largest lift
+        gamma = -math.atan2(drag, lift * math.cos(mu))
+    return gamma, g * math.tan(mu) / v
+
+
+def glides(problem, pm, fast_vf, h_ft):
+    """The reach-avoid slow problem's pseudo-controls at height h_ft (ft): arrays (V ft/s,
+    gamma rad, turn bound rad/s), see `pseudo_controls`. pm: the point-mass parameters."""
+    d = problem.domain
+    _h, v_nodes, g_nodes = fast_vf.grid.coordinate_vectors
+    fast_h_map, g_map = stretches(problem, ("h", "gamma"), True, stretch_gamma=True)
+    alpha_range = (d.min_alpha_rad - 1e-9, d.max_alpha_rad + 1e-9)
+    v_live = v_nodes[(v_nodes >= d.min_speed_fps) & (v_nodes <= d.max_speed_fps)]
+    found = [(float(v), *glide) for v in v_live for mu in np.linspace(0.0, d.max_bank_rad, GLIDE_BANKS)
+             if (glide := steady_glide(pm, h_ft, float(v), float(mu), alpha_range)) is not None]
+    found += [(float(v), float(gamma), turn_rate(pm, h_ft, float(v), FLARE_BANK_RAD))
+              for v in v_live for gamma in to_physical(g_nodes, *g_map)
+              if -v * math.sin(gamma) >= max(problem.spec["flare_min_sink_fps"], h_ft / max(problem.spec["flare_hold_s"], 1e-9))
+              and gamma < 0.0]
+    if not found:
+        return np.empty(0), np.empty(0), np.empty(0)
+    v, gamma, turn = (np.array(c) for c in zip(*found))
+    hq = min(max(float(to_grid(h_ft, *fast_h_map)), fast_vf.grid.lo[0]), fast_vf.grid.hi[0])
+    safe = _safe_mask(fast_vf, np.column_stack([np.full(v.size, hq), v, to_grid(gamma, *g_map)]))
+    return v[safe], gamma[safe], turn[safe]
+
+
 def pseudo_controls(problem, fast_vf, h_nodes, reach_avoid):
-    """Per slow h node (grid coordinates, the fast grid's h stretch), the (V ft/s, gamma rad, turn bound rad/s) pseudo-controls drawn
-    from the fast safe set: for every safe gamma of the fast grid, its lowest and highest
-    safe V (the paper's rule); for reach-avoid also the safe V with the largest turn bound.
-    The turn bound is the paper's L(alpha_max) sin(mu_max) / (m V cos gamma) for "paper"
-    and a coordinated turn that holds gamma (g tan(mu) / V, lift-limited) for
-    reach-avoid. Where the fast safe set is empty at an altitude, every (V, gamma) node is
-    offered: those states are outside the envelope anyway, through the fast margin."""
+    """Per slow h node (grid coordinates, the slow grid's h stretch), the pseudo-controls
+    (V ft/s, gamma rad, turn bound rad/s) drawn from the fast safe set.
+    "paper": for every safe gamma node of the fast grid, its lowest and highest safe V (the
+    paper's rule), with the paper's turn bound L(alpha_max) sin(mu_max) / (m V cos gamma).
+    "reach-avoid": the quasi-steady glides (`steady_glide`) at every V node of the fast grid
+    and banks 0 .. mu_max whose (V, gamma) lies in the fast safe set at that height. A
+    glider cannot hold an arbitrary (V, gamma) for the tens of seconds of the slow time
+    scale: level or climbing flight, or a shallow glide, bleeds speed it has no engine to
+    regain. Offering only sustainable glides keeps the slow problem's range honest (the
+    paper's rule lets it float at gamma near 0 for ever) and ends every slow trajectory,
+    so the value converges. Near the ground a flare holds a shallow (V, gamma) for the few
+    seconds left: every descending (V, gamma) node of the fast safe set that reaches h = 0
+    within flare_hold_s (h / (V |sin gamma|)) is offered too, wings level. Zoom climbs are
+    left to the fast problem.
+    Where no pseudo-control is safe at an altitude the list is empty for "reach-avoid"
+    (the slow problem cannot fly there), and for "paper" every (V, gamma) node is
+    offered (those states are outside through the fast margin anyway)."""
     d, pm = problem.domain, problem.point_mass()
+    if reach_avoid:
+        slow_h_map, = stretches(problem, ("h",), True)
+        return [glides(problem, pm, fast_vf, max(float(to_physical(h, *slow_h_map)), 0.0)) for h in h_nodes]
     _h, v_nodes, g_nodes = fast_vf.grid.coordinate_vectors
     h_fast_lo, h_fast_hi = fast_vf.grid.lo[0], fast_vf.grid.hi[0]
-    alphas = candidate_alphas(pm.alpha_bp_deg, d.min_alpha_rad, d.max_alpha_rad, paper_grid=0 if reach_avoid else 5)
-    h_map, g_map = stretches(problem, ("h", "gamma"), reach_avoid, stretch_gamma=True)
-    vv, gg_grid = np.meshgrid(v_nodes, g_nodes, indexing="ij")
-    gg = to_physical(gg_grid, *g_map)  # physical gamma (rad) of each fast grid node
     combos = []
+    alphas = candidate_alphas(pm.alpha_bp_deg, d.min_alpha_rad, d.max_alpha_rad, paper_grid=5)
+    vv, gg = np.meshgrid(v_nodes, g_nodes, indexing="ij")
     for h in h_nodes:
         hq = min(max(h, h_fast_lo), h_fast_hi)
-        h_aero = max(float(to_physical(h, *h_map)), 0.0)
-        points = np.column_stack([np.full(vv.size, hq), vv.ravel(), gg_grid.ravel()])
+        points = np.column_stack([np.full(vv.size, hq), vv.ravel(), gg.ravel()])
         safe = _safe_mask(fast_vf, points).reshape(vv.shape)
-        lift_max = np.array([max(lift_drag_gravity(pm, h_aero, float(v), float(a))[0] for a in alphas) for v in v_nodes])
-        gravity = lift_drag_gravity(pm, h_aero, float(v_nodes[0]), 0.0)[2]
-        turn = turn_rate_bound(lift_max[:, None], vv, gg, gravity, d.max_bank_rad, reach_avoid)
+        lift_max = np.array([max(lift_drag_gravity(pm, max(h, 0.0), float(v), float(a))[0] for a in alphas)
+                             for v in v_nodes])
+        turn = turn_rate_bound(lift_max[:, None], vv, gg, d.max_bank_rad)
         if not safe.any():
             safe = np.ones_like(safe)
         pick = np.zeros_like(safe)
@@ -404,15 +540,29 @@ def pseudo_controls(problem, fast_vf, h_nodes, reach_avoid):
             rows = np.flatnonzero(safe[:, k])
             if rows.size:
                 pick[rows[0], k] = pick[rows[-1], k] = True
-                if reach_avoid:
-                    pick[rows[np.argmax(turn[rows, k])], k] = True
         combos.append((vv[pick], gg[pick], turn[pick]))
     return combos
 
 
-def _solver_options(problem, reach_avoid, scheme=None):
+def _solver_progress(label, progress, tolerance):
+    """A reach.solve progress callback that reports through progress(str)."""
+    started = time.perf_counter()
+
+    def report(elapsed, end, steps, change):
+        wall = time.perf_counter() - started
+        if change is None:
+            progress(f"  {label}: {elapsed:.1f} of {end:.1f} s simulated, {steps} steps, {wall:.0f} s wall")
+        else:
+            progress(f"  {label}: {elapsed:.1f} s simulated, {steps} steps, change {change:.1e} "
+                     f"(converged below {tolerance:.0e}), {wall:.0f} s wall")
+    return report
+
+
+def _solver_options(problem, reach_avoid, scheme=None, label=None, progress=None):
     spec = problem.spec
     options = dict(scheme=scheme or spec["scheme"], cfl=spec["cfl"])
+    if progress is not None:
+        options["progress"] = _solver_progress(label, progress, spec["convergence_tolerance"])
     if reach_avoid:
         options["converge"] = reach.Convergence(spec["convergence_tolerance"], spec["convergence_window_s"],
                                                 spec["max_horizon_s"])
@@ -443,49 +593,147 @@ def compute(problem, progress=print):
         target = _touchdown_fast(problem, h, v, g, dh)
         fast = reach.solve(fast_system, grid, grid.broadcast(-target), None, formulation="reach_avoid",
                            constraint=grid.broadcast(-_domain_fast(problem, h, v, g, target, d.max_altitude_ft, dh)),
-                           **_solver_options(problem, True))
+                           **_solver_options(problem, True, label="fast", progress=progress))
+        # H is positively homogeneous in p, so c V solves the problem with c l and c g: the
+        # value is stored in units of the sink-rate limit, the slow margin's scale
+        c = d.scales()[3] / problem.touchdown.max_sink_fps
+        fast = reach.ValueFunction(fast.grid, fast.values * np.float32(c),
+                                   dict(fast.metadata, value_unit=f"{problem.touchdown.max_sink_fps:g} ft/s"))
     else:
         fast = reach.solve(fast_system, grid, grid.broadcast(l_fast(h, v, g, d, problem.touchdown, problem.cones)),
-                           spec["fast_horizon_s"], formulation="viability", **_solver_options(problem, False))
+                           spec["fast_horizon_s"], formulation="viability",
+                           **_solver_options(problem, False, label="fast", progress=progress))
     timings["fast_s"] = time.perf_counter() - started
     progress(f"  {fast.metadata['steps']} steps, {fast.metadata['horizon']:.1f} s simulated, "
              f"{timings['fast_s']:.2f} s wall")
 
-    grid = slow_grid(problem, reach_avoid)
-    scales = stretches(problem, ("h", "x", "y", "psi"), reach_avoid)
-    h_nodes = grid.coordinate_vectors[0]
     started = time.perf_counter()
-    combos = pseudo_controls(problem, fast, h_nodes, reach_avoid)
-    slow_system = SlowRLV(grid, combos, problem.wind_box(to_physical(h_nodes, *scales[0])), control_mode=mode,
-                          stretch_ft=tuple(sc for sc, _c in scales[:3]),
-                          description="paper: safe V_lo/V_hi per safe gamma" if not reach_avoid else
-                          "reach-avoid: safe V_lo/V_hi/max-turn per safe gamma",
-                          live=_live(problem, ("h", "x", "y", "psi"), grid, reach_avoid))
-    h, x, y, p = physical_mesh(grid, scales)
-    progress(f"slow problem (h, x, y, psi) on {grid.shape}, up to {max(len(c[0]) for c in combos)} "
-             "pseudo-controls per altitude ...")
     if reach_avoid:
-        dh = _ground_spacing(grid, scales[0])
-        target = _touchdown_slow(problem, h, x, y, p, dh)
-        slow = reach.solve(slow_system, grid, grid.broadcast(-target), None, formulation="reach_avoid",
-                           constraint=grid.broadcast(-_domain_slow(problem, h, x, y, target, d.max_altitude_ft, dh)),
-                           **_solver_options(problem, True))
+        slow = slow_by_height(problem, fast, progress)
     else:
+        grid = slow_grid(problem, False)
+        h_nodes = grid.coordinate_vectors[0]
+        combos = pseudo_controls(problem, fast, h_nodes, False)
+        slow_system = SlowRLV(grid, combos, problem.wind_box(h_nodes), control_mode=mode,
+                              description="paper: safe V_lo/V_hi per safe gamma")
+        h, x, y, p = physical_mesh(grid, stretches(problem, ("h", "x", "y", "psi"), False))
+        progress(f"slow problem (h, x, y, psi) on {grid.shape}, up to {max(len(c[0]) for c in combos)} "
+                 "pseudo-controls per altitude ...")
         slow = reach.solve(slow_system, grid, grid.broadcast(l_slow(h, x, y, p, d, problem.touchdown, problem.cones)),
-                           spec["slow_horizon_s"], formulation="viability", **_solver_options(problem, False))
+                           spec["slow_horizon_s"], formulation="viability",
+                           **_solver_options(problem, False, label="slow", progress=progress))
     timings["slow_s"] = time.perf_counter() - started
-    progress(f"  {slow.metadata['steps']} steps, {slow.metadata['horizon']:.1f} s simulated, "
+    span = "ft marched" if "marched_in" in slow.metadata else "s simulated"
+    progress(f"  {slow.metadata['steps']} steps, {slow.metadata['horizon']:.1f} {span}, "
              f"{timings['slow_s']:.2f} s wall")
 
     sixd = None
     if spec["sixd_grid"]:
         sixd, timings["sixd_s"] = compute_sixd(problem, progress)
     meta = dict(format=FORMAT_VERSION, key=problem.key(), formulation=spec["formulation"],
-                stretch=dict(zip(("h", "x", "y", "gamma"), (list(m) for m in stretches(
-                    problem, ("h", "x", "y", "gamma"), reach_avoid, stretch_gamma=True)))),
+                stretch=dict(zip(("h", "x", "y"), (list(m) for m in stretches(problem, ("h", "x", "y"), reach_avoid))),
+                             **dict(zip(("fast_h", "gamma"), (list(m) for m in stretches(
+                                 problem, ("h", "gamma"), reach_avoid, stretch_gamma=True))))),
                 code_version=code_version(), vehicle_sha256=problem.vehicle.sha256, spec=spec,
-                wind_bound_sigmas=problem.wind_bound_sigmas, timings=timings)
+                wind_bound_sigmas=problem.wind_bound_sigmas, timings=timings,
+                wind_bound_table=dict(zip(("altitude_ft", "bounds"), (a.tolist() for a in problem.wind.bound_table(
+                    problem.wind_bound_sigmas)))))
+    if reach_avoid:
+        meta["flare"] = dict(point_mass={k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in pm._asdict().items()},
+                             alpha_max_rad=d.max_alpha_rad, max_sink_fps=problem.touchdown.max_sink_fps)
     return Envelope(fast, slow, sixd, meta)
+
+
+def _band_tops(h_levels_ft, fraction):
+    """Heights (ft) at which the slow march updates its pseudo-controls and wind: every
+    stored level, with bands of at most max(20 ft, fraction h) in between (the flare
+    pseudo-controls change quickly near the ground). Each band holds its control, and
+    each costs one interpolation of the value: fewer bands smear less, more bands
+    steer more finely."""
+    tops, h = [], 0.0
+    for level in h_levels_ft[h_levels_ft > 1e-6]:
+        while h + max(20.0, fraction * h) < level - 1e-6:
+            h += max(20.0, fraction * h)
+            tops.append(h)
+        h = float(level)
+        tops.append(h)
+    return tops
+
+
+def _band_vertices(cot, omega, inv_sink):
+    """Indices of the band's pseudo-controls worth trying: those whose motion per foot of
+    descent, (cot, +-omega, inv_sink) (the displacement is linear in it to first order in
+    the band's height), is a vertex of the set's convex hull; all of them if the set is
+    degenerate. Exact for a value linear across a band's arcs, close for thin bands."""
+    n = cot.size
+    points = np.column_stack([np.concatenate([cot, cot]), np.concatenate([omega, -omega]), np.concatenate([inv_sink, inv_sink])])
+    try:
+        vertices = ConvexHull(points).vertices
+    except QhullError:
+        return np.arange(n)
+    return np.unique(vertices % n)
+
+
+def slow_by_height(problem, fast_vf, progress=print):
+    """The reach-avoid slow value function on the slow grid (h, x, y, psi), marched in
+    height. Every slow pseudo-control descends (`pseudo_controls`), so the height is a
+    clock: from the touchdown box at h = 0, the value of (x, y, psi) at height h is the
+    worst-wind, best-control value at h - ds of where the descent takes it, one band of
+    height ds at a time (testbed.rlv_systems.glide_band, semi-Lagrangian, exact arcs), with
+    the flight-domain constraint applied. No h axis is discretised, so nothing smears the
+    thin touchdown set across heights; the slow grid's h levels store the result. Below
+    the runway the value is the terminal one, above the ceiling the constraint."""
+    d = problem.domain
+    grid = slow_grid(problem, True)
+    scales = stretches(problem, ("h", "x", "y", "psi"), True)
+    grid3 = reach.Grid(grid.lo[1:], grid.hi[1:], grid.shape[1:], periodic=(2,))
+    _h, x, y, psi = (m[0] for m in physical_mesh(grid, scales))
+    tx, ty, _tp = tolerances(problem.touchdown)  # the slow value's unit, constraint included
+    box = _touchdown_box(problem.touchdown, x, y, psi)
+    constraint = -np.minimum.reduce(np.broadcast_arrays((x - d.min_x_ft) / tx, (d.max_x_ft - x) / tx,
+                                                        (d.max_abs_y_ft - np.abs(y)) / ty))
+    constraint = np.ascontiguousarray(np.broadcast_to(constraint, grid3.shape), dtype=np.float64)
+    value = np.maximum(np.broadcast_to(-box, grid3.shape), constraint)
+    axes = np.array([scales[1][0], grid3.lo[0], grid3.spacing[0], grid3.shape[0],
+                     scales[2][0], grid3.lo[1], grid3.spacing[1], grid3.shape[1],
+                     grid3.lo[2], grid3.spacing[2], grid3.shape[2]])
+    xs, ys, psis = (np.ascontiguousarray(a.ravel()) for a in (x, y, psi))
+    levels = to_physical(grid.coordinate_vectors[0], *scales[0])
+    stored = {float(h): value.copy() for h in levels[levels <= 1e-6]}
+    pm = problem.point_mass()
+    tops = [h for h in _band_tops(levels, problem.spec["band_fraction"]) if h <= d.max_altitude_ft + 1e-6]
+    progress(f"slow problem (h, x, y, psi) on {grid.shape}, marched in height over {len(tops)} bands ...")
+    lo, started, most, evaluations = 0.0, time.perf_counter(), 0, 0
+    out = np.empty_like(value)
+    for k, hi in enumerate(tops):
+        mid = 0.5 * (lo + hi)
+        v, gamma, turn = glides(problem, pm, fast_vf, mid)
+        if v.size:
+            sink = -v * np.sin(gamma)
+            cot, omega, inv_sink = v * np.cos(gamma) / sink, turn / sink, 1.0 / sink
+            keep = _band_vertices(cot, omega, inv_sink)
+            cot, omega, inv_sink = cot[keep], omega[keep], inv_sink[keep]
+            glide_band(value, xs, ys, psis, axes, cot, omega, inv_sink,
+                       problem.wind_box(np.array([mid]))[0], hi - lo, constraint, out)
+            value, out = out, value
+        else:  # nothing can fly this band: every state above it is outside
+            value = np.maximum(value, np.maximum(constraint, 1.0))
+        most = max(most, v.size)
+        evaluations += v.size
+        if np.isclose(levels, hi).any():
+            stored[float(levels[np.argmin(np.abs(levels - hi))])] = value.copy()
+        if k % max(1, len(tops) // 10) == 0 or k == len(tops) - 1:
+            progress(f"  slow: {hi:.0f} of {d.max_altitude_ft:.0f} ft, {time.perf_counter() - started:.0f} s wall")
+        lo = hi
+    top = stored[max(stored)]
+    values = np.stack([stored[float(h)] if float(h) in stored else np.maximum(top, (h - d.max_altitude_ft) / tx)
+                       for h in levels]).astype(np.float32)
+    metadata = dict(formulation="reach_avoid", set="V <= 0", scheme="semi-lagrangian", dtype="float32",
+                    horizon=float(d.max_altitude_ft), requested_horizon=None, converged=True, steps=len(tops),
+                    marched_in="height (ft)", most_pseudo_controls=most, pseudo_control_bands=evaluations,
+                    system=dict(name="rlv-glide-bands", control_mode="min"),
+                    code_version=f"{reach.__version__}+{PACKAGE_DIGEST[:12]}")
+    return reach.ValueFunction(grid, values, metadata)
 
 
 def compute_sixd(problem, progress=print):
@@ -511,7 +759,7 @@ def compute_sixd(problem, progress=print):
     constraint = grid.broadcast(-constraint)
     vf = reach.solve(system, grid, target, None, formulation="reach_avoid", constraint=constraint,
                      integrator="tvd_rk1" if problem.spec["sixd_scheme"] == "first_order" else "tvd_rk3",
-                     **_solver_options(problem, True, scheme=problem.spec["sixd_scheme"]))
+                     **_solver_options(problem, True, scheme=problem.spec["sixd_scheme"], label="6D", progress=progress))
     seconds = time.perf_counter() - started
     progress(f"  {vf.metadata['steps']} steps, {vf.metadata['horizon']:.1f} s simulated, {seconds:.1f} s wall")
     return vf, seconds

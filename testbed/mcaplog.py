@@ -18,18 +18,20 @@ name is always complete. If the `with` block raises, the writer still writes the
 recorded so far, adds a metadata record "glideback.interrupted" with the error, finalizes
 the file (valid, indexed) and names it `<stem>.interrupted.mcap`. A process killed
 outright leaves only the truncated `<path>.part`: every update flushes the finished
-chunks (about `chunk_size` bytes each) to it, so `mcap recover` salvages all but the chunk
-in progress.
+chunks (about `chunk_size` bytes each) to it, so `glideback recover` (testbed.recover)
+salvages all but the chunk in progress.
 """
 
 import contextlib
 import json
 import math
 import os
+import struct
+import zlib
 from pathlib import Path
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
+import zstandard
 
 from testbed.record import EVENT_KINDS, sim_time_ns
 from testbed.units import DEG_PER_RAD, FPS_PER_KT
@@ -71,6 +73,13 @@ _FIELDS = {
 }
 
 
+ROW_TOPICS = ("/state", "/command", "/wind", "/envelope")
+
+
+def _event_json(event):
+    return _dumps({"t": event.t, "kind": event.kind, "detail": event.detail}).encode()
+
+
 def json_schema(topic):
     """The JSON Schema (a dict) of a topic's messages."""
     title, description, fields = _FIELDS[topic]
@@ -104,8 +113,7 @@ class McapRunWriter:
         for stale in (self.path, self.interrupted_path):
             stale.unlink(missing_ok=True)
         self._stream = open(self.part_path, "wb")
-        self._writer = Writer(self._stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start()
+        self._writer = _Writer(self._stream, chunk_size)
         self._channels = {}
         for topic in _FIELDS:
             schema = json_schema(topic)
@@ -134,15 +142,24 @@ class McapRunWriter:
         ns, event_ns = sim_time_ns(t).tolist(), sim_time_ns(event_t).tolist()
         # Each event goes after the rows at or before its time.
         event_at = np.searchsorted(t, event_t, side="right").tolist() + [len(rows) + 1]
-        k = 0
-        for j, row in enumerate(self._row_messages(rows)):
+        # One batch in file order: per row its four messages, each event before the
+        # first row later than it.
+        channels, times, sequences, datas = [], [], [], []
+        row_channels = [self._channels[topic] for topic in ROW_TOPICS]
+        event_channel, k = self._channels["/events"], 0
+        for j, (row, sequence) in enumerate(zip(self._row_messages(rows), rows.tolist())):
             while event_at[k] <= j:
-                self._event(events[k], event_ns[k], self._next_event + k)
+                channels.append(event_channel), times.append(event_ns[k]), sequences.append(self._next_event + k)
+                datas.append(_event_json(events[k]))
                 k += 1
-            for topic, data in row:
-                self._writer.add_message(self._channels[topic], ns[j], data, ns[j], int(rows[j]))
+            channels += row_channels
+            times += (ns[j],) * len(row)
+            sequences += (sequence,) * len(row)
+            datas += row
         for k in range(k, len(events)):
-            self._event(events[k], event_ns[k], self._next_event + k)
+            channels.append(event_channel), times.append(event_ns[k]), sequences.append(self._next_event + k)
+            datas.append(_event_json(events[k]))
+        self._writer.add_messages(channels, times, sequences, datas)
         if len(rows):
             self._next_row = int(rows[-1]) + self.every
         self._next_event += len(events)
@@ -162,12 +179,7 @@ class McapRunWriter:
             "/wind": {"t": rec.t[rows], "wx_fps": rec.wind[rows, 0], "wy_fps": rec.wind[rows, 1]},
             "/envelope": {"t": rec.t[rows], "margin": rec.margin[rows], "inside": rec.inside[rows]},
         }
-        encoded = [[(topic, data) for data in _encode(cols)] for topic, cols in columns.items()]
-        return list(zip(*encoded))
-
-    def _event(self, event, ns, sequence):
-        data = _dumps({"t": event.t, "kind": event.kind, "detail": event.detail}).encode()
-        self._writer.add_message(self._channels["/events"], ns, data, ns, sequence)
+        return list(zip(*(_encode(columns[topic]) for topic in ROW_TOPICS)))
 
     def close(self, error=None):
         """Write what is left and finalize the file: under `path` if error is None, else
@@ -196,12 +208,22 @@ def write_mcap(path, record, every=1):
 
 
 def _encode(columns):
-    """JSON bytes per row of a dict of equal-length columns; non-finite numbers left out."""
-    names = list(columns)
+    """JSON bytes per row of a dict of equal-length columns (numbers or booleans);
+    non-finite numbers left out. Rows with only finite numbers are formatted from a
+    template (float repr is JSON's number format), the rest go through json."""
+    names, arrays = list(columns), [np.asarray(c) for c in columns.values()]
+    flags = [a.dtype == bool for a in arrays]
+    template = "{" + ",".join(f'"{n}":%s' if b else f'"{n}":%r' for n, b in zip(names, flags)) + "}"
+    values = [["true" if v else "false" for v in a.tolist()] if b else a.tolist() for a, b in zip(arrays, flags)]
+    numbers = [a for a, b in zip(arrays, flags) if not b]
+    finite = np.logical_and.reduce([np.isfinite(a) for a in numbers]) if numbers else np.ones(len(arrays[0]), bool)
     out = []
-    for values in zip(*(np.asarray(c).tolist() for c in columns.values())):
-        msg = {k: v for k, v in zip(names, values) if v is True or v is False or math.isfinite(v)}
-        out.append(_dumps(msg).encode())
+    for ok, row in zip(finite.tolist(), zip(*values)):
+        if ok:
+            out.append((template % row).encode())
+        else:
+            msg = {k: (v == "true" if b else v) for k, v, b in zip(names, row, flags) if b or math.isfinite(v)}
+            out.append(_dumps(msg).encode())
     return out
 
 
@@ -215,3 +237,138 @@ def _describe(error):
     if isinstance(error, str):
         return error
     return f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
+
+
+# The MCAP container (https://mcap.dev/spec), written here rather than with mcap.writer,
+# whose per-message cost (about 30 us) would be most of a closed-loop step. Records are
+# opcode (u8), content length (u64), content; little-endian. Schemas, channels and
+# metadata go in the data section outside chunks; messages in zstd chunks, each followed
+# by its message indexes; the summary repeats schemas and channels and adds statistics,
+# chunk and metadata indexes, and offsets to each group. CRCs are zlib's CRC-32, as MCAP's.
+
+MAGIC = b"\x89MCAP0\r\n"
+_HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _MESSAGE_INDEX, _CHUNK_INDEX = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08
+_STATISTICS, _METADATA, _METADATA_INDEX, _SUMMARY_OFFSET, _DATA_END = 0x0B, 0x0C, 0x0D, 0x0E, 0x0F
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log time, publish time
+
+
+def _string(text):
+    data = text.encode()
+    return struct.pack("<I", len(data)) + data
+
+
+def _string_map(mapping):
+    body = b"".join(_string(k) + _string(v) for k, v in mapping.items())
+    return struct.pack("<I", len(body)) + body
+
+
+def _record(opcode, content):
+    return struct.pack("<BQ", opcode, len(content)) + content
+
+
+class _Writer:
+    """A chunked, zstd-compressed MCAP writer with the summary and indexes readers seek by."""
+
+    def __init__(self, stream, chunk_size):
+        self._stream, self._chunk_size = stream, int(chunk_size)
+        self._pos, self._crc = 0, 0
+        self._schemas, self._channels, self._chunk_indexes, self._metadata_indexes = [], [], [], []
+        self._counts, self._count, self._start, self._end = {}, 0, 0, 0
+        self._compressor = zstandard.ZstdCompressor()
+        self._new_chunk()
+        self._write(MAGIC + _record(_HEADER, _string("") + _string("glideback")))
+
+    def _write(self, data):
+        self._stream.write(data)
+        self._pos += len(data)
+        self._crc = zlib.crc32(data, self._crc)
+
+    def _new_chunk(self):
+        self._chunk, self._index = bytearray(), {c: [] for c in range(1, len(self._channels) + 1)}
+
+    def register_schema(self, name, encoding, data):
+        record = _record(_SCHEMA, struct.pack("<H", len(self._schemas) + 1) + _string(name) + _string(encoding)
+                         + struct.pack("<I", len(data)) + data)
+        self._schemas.append(record)
+        self._write(record)
+        return len(self._schemas)
+
+    def register_channel(self, topic, message_encoding, schema_id):
+        channel_id = len(self._channels) + 1
+        record = _record(_CHANNEL, struct.pack("<HH", channel_id, schema_id) + _string(topic)
+                         + _string(message_encoding) + _string_map({}))
+        self._channels.append(record)
+        self._counts[channel_id] = 0
+        self._index[channel_id] = []
+        self._write(record)
+        return channel_id
+
+    def add_metadata(self, name, metadata):
+        record = _record(_METADATA, _string(name) + _string_map(metadata))
+        self._metadata_indexes.append(_record(_METADATA_INDEX, struct.pack("<QQ", self._pos, len(record)) + _string(name)))
+        self._write(record)
+
+    def add_messages(self, channels, times, sequences, datas):
+        """Append messages (equal-length lists: channel id, log time = publish time in ns,
+        sequence, data bytes), in file order, to the chunk; a full chunk is written."""
+        chunk, index, pack, size = self._chunk, self._index, _MESSAGE_HEAD.pack, self._chunk_size
+        for channel_id, t, sequence, data in zip(channels, times, sequences, datas):
+            index[channel_id].append((t, len(chunk)))
+            chunk += pack(_MESSAGE, 22 + len(data), channel_id, sequence, t, t)
+            chunk += data
+            if len(chunk) >= size:
+                self._finish_chunk()
+                chunk, index = self._chunk, self._index
+
+    def _finish_chunk(self):
+        if not self._chunk:
+            return
+        records = bytes(self._chunk)
+        compressed = self._compressor.compress(records)
+        entries = [e for e in self._index.values() if e]
+        start, end = min(t for e in entries for t, _o in e), max(t for e in entries for t, _o in e)
+        for channel_id, e in self._index.items():
+            self._counts[channel_id] += len(e)
+        offset = self._pos
+        self._write(_record(_CHUNK, struct.pack("<QQQI", start, end, len(records), zlib.crc32(records))
+                            + _string("zstd") + struct.pack("<Q", len(compressed)) + compressed))
+        length, index_start, index_offsets = self._pos - offset, self._pos, {}
+        for channel_id in sorted(self._index):
+            entries = self._index[channel_id]
+            if not entries:
+                continue
+            flat = struct.pack(f"<{2 * len(entries)}Q", *(v for entry in entries for v in entry))
+            index_offsets[channel_id] = self._pos
+            self._write(_record(_MESSAGE_INDEX, struct.pack("<HI", channel_id, len(flat)) + flat))
+        offsets = b"".join(struct.pack("<HQ", c, o) for c, o in index_offsets.items())
+        self._chunk_indexes.append(_record(_CHUNK_INDEX, struct.pack("<QQQQ", start, end, offset, length)
+                                           + struct.pack("<I", len(offsets)) + offsets
+                                           + struct.pack("<Q", self._pos - index_start) + _string("zstd")
+                                           + struct.pack("<QQ", len(compressed), len(records))))
+        count = sum(len(e) for e in self._index.values())
+        self._start = start if self._count == 0 else min(self._start, start)
+        self._end = max(self._end, end)
+        self._count += count
+        self._new_chunk()
+
+    def finish(self):
+        """Write the last chunk, the data end, the summary and the footer."""
+        self._finish_chunk()
+        self._write(_record(_DATA_END, struct.pack("<I", self._crc)))
+        summary_start = self._pos
+        self._crc = 0  # from here on: the summary's CRC
+        counts = b"".join(struct.pack("<HQ", c, n) for c, n in self._counts.items())
+        statistics = _record(_STATISTICS, struct.pack("<QHIIIIQQ", self._count, len(self._schemas), len(self._channels), 0,
+                                                      len(self._metadata_indexes), len(self._chunk_indexes), self._start, self._end)
+                             + struct.pack("<I", len(counts)) + counts)
+        groups = []
+        for opcode, records in ((_SCHEMA, self._schemas), (_CHANNEL, self._channels), (_STATISTICS, [statistics]),
+                                (_CHUNK_INDEX, self._chunk_indexes), (_METADATA_INDEX, self._metadata_indexes)):
+            if records:
+                start = self._pos
+                self._write(b"".join(records))
+                groups.append(struct.pack("<BQQ", opcode, start, self._pos - start))
+        offset_start = self._pos
+        self._write(b"".join(_record(_SUMMARY_OFFSET, g) for g in groups))
+        self._write(struct.pack("<BQQQ", _FOOTER, 20, summary_start, offset_start))
+        self._stream.write(struct.pack("<I", self._crc) + MAGIC)

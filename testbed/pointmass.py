@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from testbed.aero import coefficients
+from testbed.aero import alpha_for_lift_coefficient, coefficients
 from testbed.atmosphere import (density_speed_of_sound, exponential_density_speed_of_sound,
                                 gravity_fps2)
 from testbed.errors import InputError
@@ -83,6 +83,21 @@ def lift_drag_gravity(p, h, V, alpha):
     cl, cd = coefficients(alpha, V / a, p.alpha_bp_deg, p.mach_bp, p.CL, p.CD)
     q_s_over_m = 0.5 * rho * V * V * p.S_over_m
     return q_s_over_m * cl, q_s_over_m * cd, gravity_fps2(h_msl)
+
+
+@nb.njit(cache=True)
+def alpha_for_lift(p, h, V, lift_per_mass, alpha_lo, alpha_hi):
+    """The angle of attack (rad, clipped to [alpha_lo, alpha_hi]) that gives lift per unit
+    mass lift_per_mass (ft/s^2) at height h (ft above the runway) and airspeed V (ft/s):
+    C_L inverted through the tables at this Mach number."""
+    h_msl = h + p.runway_elevation_ft
+    if p.atmosphere == US1976:
+        rho, a = density_speed_of_sound(h_msl)
+    else:
+        rho, a = exponential_density_speed_of_sound(h_msl)
+    cl = lift_per_mass / (0.5 * rho * V * V * p.S_over_m)
+    alpha = alpha_for_lift_coefficient(cl, V / a, p.alpha_bp_deg, p.mach_bp, p.CL)
+    return min(max(alpha, alpha_lo), alpha_hi)
 
 
 @nb.njit(cache=True)

@@ -55,6 +55,18 @@ class FlightData:
     def __len__(self):
         return len(self.t)
 
+    def __reduce__(self):
+        """Pickled (a worker process hands a finished flight to its parent) as its
+        columns, events and a plain metadata dict; unpickled read-only again."""
+        return (_rebuild, ({name: np.asarray(getattr(self, name)) for name in _COLUMNS},
+                           self.events, dict(self.metadata)))
+
+
+def _rebuild(columns, events, metadata):
+    for column in columns.values():
+        column.flags.writeable = False
+    return FlightData(**columns, events=tuple(Event(*e) for e in events), metadata=MappingProxyType(metadata))
+
 
 _COLUMNS = {"t": (), "state": (6,), "alpha_cmd": (), "bank_cmd": (), "alpha": (), "bank": (),
             "wind": (2,), "margin": (), "inside": (), "intervening": ()}

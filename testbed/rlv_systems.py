@@ -28,6 +28,7 @@ import math
 
 import numba as nb
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
 
 from reach.dynamics import System
 from testbed.aero import coefficients
@@ -276,8 +277,11 @@ class FastRLV(System):
 # each altitude node, with the turn they allow; disturbance (W_x, W_y) in a box per altitude.
 # params = (scalars, combo_v (n_h, m), combo_gamma (n_h, m), combo_turn (n_h, m),
 #           n_combos (n_h,), wind (n_h, 4) = [wx_lo, wx_hi, wy_lo, wy_hi], diss (n_h, 4)
-#           (physical units), live, 1/J_h (n_h,), 1/J_x (n_x,), 1/J_y (n_y,))
+#           (physical units), live, 1/J_h (n_h,), 1/J_x (n_x,), 1/J_y (n_y,),
+#           V sin(gamma) (n_h, m), V cos(gamma) (n_h, m))
 # scalars = [sign, h_lo, dh, n_h, x_lo, dx, n_x, y_lo, dy, n_y, s_h, s_x, s_y]
+# The combos' V sin(gamma) and V cos(gamma) (ft/s) are tabulated so that the Hamiltonian's
+# search over them does no trigonometry.
 # combo_turn is the largest |psi_dot| (rad/s) the pseudo-control allows; the bank's side
 # is closed-form (the sign of p_psi), so it multiplies |p_psi|.
 # ---------------------------------------------------------------------------------------------
@@ -308,13 +312,12 @@ def _slow_best(x, p, params):
     ph = p[0] * params[8][i]
     px = p[1] * params[9][_node(x[1], s[4], s[5], int(s[6]))]
     py = p[2] * params[10][_node(x[2], s[7], s[8], int(s[9]))]
-    cv, cgam, cturn = params[1], params[2], params[3]
-    horizontal = px * math.cos(x[3]) + py * math.sin(x[3])
-    turn = abs(p[3])
+    v_sin, v_cos, cturn = params[11], params[12], params[3]
+    horizontal = sign * (px * math.cos(x[3]) + py * math.sin(x[3]))
+    sph, turn = sign * ph, abs(p[3])
     best, arg = -1e300, 0
     for c in range(int(params[4][i])):
-        v, gam = cv[i, c], cgam[i, c]
-        value = sign * v * (ph * math.sin(gam) + math.cos(gam) * horizontal) + turn * cturn[i, c]
+        value = sph * v_sin[i, c] + horizontal * v_cos[i, c] + turn * cturn[i, c]
         if value > best:
             best, arg = value, c
     return i, best, arg, px, py
@@ -324,6 +327,8 @@ def _slow_best(x, p, params):
 def _slow_hamiltonian(x, p, params):
     if _ended(x, params[LIVE_SLOW]):
         return 0.0  # touchdown or failure: the flight has ended
+    if params[4][_node(x[0], params[0][1], params[0][2], int(params[0][3]))] == 0.0:
+        return 0.0  # no safe pseudo-control at this height: nothing flies on
     i, best, _arg, px, py = _slow_best(x, p, params)
     sign = params[0][0]
     return sign * best + _wind_term(sign, px, py, params[5][i])
@@ -363,22 +368,32 @@ def _slow_dissipation(x, params, k):
     return params[6][i, 3]
 
 
-def turn_rate_bound(lift_max, v, gamma, g, mu_max_rad, quasi_steady):
-    """Largest |psi_dot| (rad/s). quasi_steady: a coordinated turn holding gamma (lift
-    L = m g cos(gamma) / cos(mu), capped by the largest lift available), g tan(mu) / V;
-    otherwise the paper's L(alpha_max) sin(mu_max) / (m V cos(gamma))."""
-    if quasi_steady:
-        cos_needed = np.clip(g * np.cos(gamma) / np.maximum(lift_max, 1e-9), 0.0, 1.0)
-        mu = np.minimum(mu_max_rad, np.arccos(cos_needed))
-        return g * np.tan(mu) / v
+def turn_rate_bound(lift_max, v, gamma, mu_max_rad):
+    """The paper's largest |psi_dot| (rad/s): L(alpha_max) sin(mu_max) / (m V cos(gamma)),
+    from the largest lift per unit mass lift_max (ft/s^2) at V (ft/s) and gamma (rad)."""
     return lift_max * math.sin(mu_max_rad) / (v * np.cos(gamma))
+
+
+def hull_vertices(v, gamma, turn):
+    """Indices of the pseudo-controls that can be optimal. The slow Hamiltonian's control
+    term is linear in (V sin(gamma), V cos(gamma), turn bound), so its optimum over a finite
+    set is attained at a vertex of the set's convex hull: the other pseudo-controls are
+    dropped, exactly. Degenerate sets (fewer than 5 points, or flat) are kept whole."""
+    points = np.column_stack([v * np.sin(gamma), v * np.cos(gamma), turn])
+    if len(points) < 5:
+        return np.arange(len(points))
+    try:
+        return np.sort(ConvexHull(points).vertices)
+    except QhullError:
+        return np.arange(len(points))
 
 
 class SlowRLV(System):
     """The slow subsystem (h, x, y, psi) in ft, ft, ft, rad with psi periodic. combos is a
     list over the grid's h nodes of (V (ft/s), gamma (rad), turn bound (rad/s)) arrays of
-    admissible pseudo-controls; wind_box (n_h, 4) the wind bound at each h node (ft/s);
-    stretch_ft = (s_h, s_x, s_y): the stretch scales of the h, x, y grid axes (0: none)."""
+    admissible pseudo-controls (reduced to their hull vertices, `hull_vertices`); wind_box
+    (n_h, 4) the wind bound at each h node (ft/s); stretch_ft = (s_h, s_x, s_y): the
+    stretch scales of the h, x, y grid axes (0: none)."""
 
     def __init__(self, grid, combos, wind_box, control_mode="max", description="", live=None,
                  stretch_ft=(0.0, 0.0, 0.0)):
@@ -386,6 +401,8 @@ class SlowRLV(System):
         n_h = grid.shape[0]
         if len(combos) != n_h or np.shape(wind_box) != (n_h, 4):
             raise ValueError("combos and wind_box need one entry per h node")
+        offered = [len(c[0]) for c in combos]
+        combos = [tuple(np.asarray(a, float)[hull_vertices(*map(np.asarray, c))] for a in c) for c in combos]
         m = max(1, max(len(c[0]) for c in combos))
         cv, cg, ct = np.zeros((n_h, m)), np.zeros((n_h, m)), np.zeros((n_h, m))
         count = np.zeros(n_h)
@@ -404,12 +421,101 @@ class SlowRLV(System):
         inv_jac = tuple(inverse_jacobians(grid, k, stretch_ft[k]) for k in range(3))
         super().__init__(
             name="rlv-slow", ndim=4, n_controls=3, n_disturbances=2, control_mode=control_mode,
-            params=(scalars, cv, cg, ct, count, wind_box, diss, live) + inv_jac,
-            parameters=dict(combos_per_altitude=count.astype(int).tolist(), description=description,
+            params=(scalars, cv, cg, ct, count, wind_box, diss, live) + inv_jac + (cv * np.sin(cg), cv * np.cos(cg)),
+            parameters=dict(combos_per_altitude=count.astype(int).tolist(), offered_per_altitude=offered,
+                            description=description,
                             stretch_ft=[float(v) for v in stretch_ft]),
             dynamics=_slow_dynamics, hamiltonian=_slow_hamiltonian,
             optimal_control=_slow_optimal_control, optimal_disturbance=_worst_wind,
             dissipation=_slow_dissipation)
+
+
+# ---------------------------------------------------------------------------------------------
+# Slow problem marched in height (reach-avoid): every slow pseudo-control descends, so the
+# height h is a clock. Per foot of descent, with the pseudo-control (V, gamma) and a turn
+# psi_dot held, the state (x, y, psi) moves by
+#   dpsi/ds = omega = psi_dot / sink,   dx/ds = cot cos(psi) + W_x / sink,
+#   dy/ds = cot sin(psi) + W_y / sink,   cot = V cos(gamma) / sink, sink = -V sin(gamma),
+# s being the height above the runway (ft), so over a band of height ds the motion is
+# closed-form (a circular arc plus the wind's drift). `glide_band` is one semi-Lagrangian
+# step of the game over one band: V_new(x) = min over controls of max over the wind
+# box's corners of V_old(end of the arc), V_old interpolated (trilinear) on the (x, y, psi)
+# grid. It is used instead of an Eulerian scheme because the touchdown box is a few cells
+# wide and is carried hundreds of cells by the march: Lax-Friedrichs dissipation, set by
+# the fastest pseudo-control (cot up to about 30), smeared it away within 20 ft.
+# ---------------------------------------------------------------------------------------------
+
+@nb.njit(**_JIT)
+def _grid_index(q, s, lo, step, n):
+    """(cell index, fraction) of physical coordinate q on a stretched axis (s: stretch
+    scale, 0 = none) with nodes lo + i step, clamped to the axis."""
+    xi = s * math.asinh(q / s) if s > 0.0 else q
+    f = (xi - lo) / step
+    if f <= 0.0:
+        return 0, 0.0
+    if f >= n - 1:
+        return n - 2, 1.0
+    i = int(f)
+    return i, f - i
+
+
+@nb.njit(**_JIT)
+def _trilinear(v, x, y, psi, axes):
+    """V at physical (x ft, y ft, psi rad); axes = [s_x, x_lo, dx, n_x, s_y, y_lo, dy, n_y,
+    psi_lo, dpsi, n_psi]; psi periodic."""
+    i, fx = _grid_index(x, axes[0], axes[1], axes[2], int(axes[3]))
+    j, fy = _grid_index(y, axes[4], axes[5], axes[6], int(axes[7]))
+    n_p = int(axes[10])
+    fp = (psi - axes[8]) / axes[9]
+    fp -= n_p * math.floor(fp / n_p)
+    k = min(int(fp), n_p - 1)
+    fp -= k
+    k1 = (k + 1) % n_p
+    c00 = v[i, j, k] + fp * (v[i, j, k1] - v[i, j, k])
+    c01 = v[i, j + 1, k] + fp * (v[i, j + 1, k1] - v[i, j + 1, k])
+    c10 = v[i + 1, j, k] + fp * (v[i + 1, j, k1] - v[i + 1, j, k])
+    c11 = v[i + 1, j + 1, k] + fp * (v[i + 1, j + 1, k1] - v[i + 1, j + 1, k])
+    c0 = c00 + fy * (c01 - c00)
+    c1 = c10 + fy * (c11 - c10)
+    return c0 + fx * (c1 - c0)
+
+
+@nb.njit(cache=True, parallel=True, error_model="numpy")
+def glide_band(v_old, xs, ys, psis, axes, cot, omega, inv_sink, wind, ds, constraint, out):
+    """One band of the height march: out[i, j, k] = max(constraint, min over pseudo-controls
+    c and turn sides of max over wind corners of V_old at the arc's end after descending ds
+    ft). xs, ys, psis: the nodes' physical coordinates (ft, ft, rad); cot, omega (rad/ft,
+    the largest turn), inv_sink (s/ft) per pseudo-control; wind = [wx_lo, wx_hi, wy_lo,
+    wy_hi] ft/s."""
+    n_x, n_y, n_p = v_old.shape
+    for i in nb.prange(n_x):
+        for j in range(n_y):
+            for k in range(n_p):
+                if constraint[i, j, k] > 0.0:  # outside the domain: the flight has ended
+                    out[i, j, k] = v_old[i, j, k]
+                    continue
+                x0, y0, p0 = xs[i], ys[j], psis[k]
+                s0, c0 = math.sin(p0), math.cos(p0)
+                best = 1e300
+                for c in range(cot.shape[0]):
+                    for side in range(-1, 2):
+                        if side != 0 and omega[c] == 0.0:
+                            continue
+                        w = side * omega[c]
+                        p1 = p0 + w * ds
+                        if w != 0.0:
+                            dx = cot[c] * (math.sin(p1) - s0) / w
+                            dy = -cot[c] * (math.cos(p1) - c0) / w
+                        else:
+                            dx, dy = cot[c] * c0 * ds, cot[c] * s0 * ds
+                        worst = -1e300
+                        for a in range(2):
+                            for b in range(2):
+                                val = _trilinear(v_old, x0 + dx + wind[a] * inv_sink[c] * ds,
+                                                 y0 + dy + wind[2 + b] * inv_sink[c] * ds, p1, axes)
+                                worst = max(worst, val)
+                        best = min(best, worst)
+                out[i, j, k] = max(best, constraint[i, j, k])
 
 
 # ---------------------------------------------------------------------------------------------

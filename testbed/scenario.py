@@ -8,6 +8,7 @@ then converts everything to the project's internal units (ft, s, rad) once, here
 """
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,9 +86,13 @@ SCHEMA = {
         "sixd_grid": Key("grid6", [], (6, 31), "points along (h, x, y, V, gamma, psi) of the direct 6D check; empty: no 6D"),
         "sixd_max_altitude_ft": _f(3000.0, 500.0, 60000.0, "ceiling of the 6D check's domain (the decomposition covers the full domain)"),
         "altitude_stretch_ft": _f(1000.0, 0.0, 100000.0, "reach-avoid grids are uniform in s asinh(h / s): cells of about dh near the runway, growing as sqrt(1 + (h/s)^2) above; 0 = uniform (the paper's grids are always uniform)"),
+        "fast_altitude_stretch_ft": _f(1000.0, 0.0, 100000.0, "the same stretch for the fast problem's h axis. A state within the lowest cell is judged as if it had that cell's height left to flare in; finer cells there (a smaller stretch) starve the slow problem of fast-safe pseudo-controls higher up on grids this machine affords (see the README)"),
         "position_stretch_ft": _f(500.0, 0.0, 100000.0, "the same stretch for x and y around the touchdown box; 0 = uniform"),
         "gamma_stretch_deg": _f(3.0, 0.0, 90.0, "reach-avoid fast grid: gamma is stretched like altitude, finest around gamma_stretch_centre_deg, so that the touchdown flight-path angles are resolved; 0 = uniform"),
         "gamma_stretch_centre_deg": _f(-2.0, -60.0, 60.0, "where the gamma stretch is finest (a touchdown glide angle)"),
+        "flare_hold_s": _f(8.0, 0.0, 120.0, "reach-avoid slow problem: besides quasi-steady glides, a descending (V, gamma) of the fast safe set is a pseudo-control where it reaches the ground within this time (a flare is held for seconds, not for the slow time scale)"),
+        "flare_min_sink_fps": _f(8.0, 0.0, 100.0, "reach-avoid slow problem: the flare pseudo-controls sink at least this fast (a floating flare at gamma near 0 is left out: conservative, and it keeps the slow march's numerical dissipation, which grows with the fastest ground speed per foot of descent, in check)"),
+        "band_fraction": _f(0.4, 0.01, 1.0, "reach-avoid slow problem: the height march's bands are at most this fraction of the height (and at least 20 ft); each band holds its control and costs one interpolation"),
         "scheme": Key("str", "weno5", ("first_order", "eno2", "eno3", "weno5"), "upwind scheme of the fast and slow problems"),
         "sixd_scheme": Key("str", "first_order", ("first_order", "eno2", "eno3", "weno5"), "upwind scheme of the 6D check"),
         "cfl": _f(0.75, 0.05, 1.0, "CFL number"),
@@ -96,6 +101,58 @@ SCHEMA = {
         "convergence_tolerance": _f(1e-3, 1e-7, 0.1, "reach-avoid: stop when the value changes by less than this over a window"),
         "convergence_window_s": _f(5.0, 0.1, 600.0, "reach-avoid: the window of simulated time the change is measured over"),
         "max_horizon_s": _f(1500.0, 1.0, 36000.0, "reach-avoid: give up converging after this much simulated time"),
+    },
+    "wind_sampling": {
+        "mode": Key("str", "sampled", ("sampled", "worst-case", "mean", "calm"), "the wind each run flies: 'sampled' (a seeded smooth profile about the mean, testbed.winds), 'worst-case' (the envelope's optimal disturbance inside the bound, every guidance step), 'mean' (the profile's mean) or 'calm'"),
+        "clip_to_bound": Key("bool", True, (), "sampled winds are clipped to the envelope's bound (mean +/- bound_sigmas sigma); false lets them go beyond it"),
+        "sample_sigmas": _f(1.0, 0.0, 6.0, "sampled profiles: standard deviations of the draw about the mean (1 = the table's sigma)"),
+        "turbulence": Key("str", "none", ("none", "light", "moderate", "severe"), "MIL-F-8785C turbulence added by JSBSim on top of the profile"),
+    },
+    "initial": {
+        "distribution": Key("str", "inside", ("box", "inside", "outside", "boundary"), "initial states: uniform in the box below ('box'), or drawn from the box and kept when inside the envelope with at least `margin` ('inside'), outside it by at least `margin` ('outside'), or within `boundary_band` of its boundary ('boundary')"),
+        "margin": _f(0.05, 0.0, 1.0, "inside/outside: the envelope margin (dimensionless) the start must clear"),
+        "boundary_band": _f(0.02, 0.0, 1.0, "boundary: |margin| at most this"),
+        "min_altitude_ft": _f(1500.0, 0.0, 60000.0, "initial-state box: lowest h"),
+        "max_altitude_ft": _f(3000.0, 0.0, 60000.0, "initial-state box: highest h"),
+        "min_x_ft": _f(-9000.0, -200000.0, 200000.0, "initial-state box: x from"),
+        "max_x_ft": _f(-5000.0, -200000.0, 200000.0, "initial-state box: x to"),
+        "min_y_ft": _f(-1000.0, -200000.0, 200000.0, "initial-state box: y from"),
+        "max_y_ft": _f(1000.0, -200000.0, 200000.0, "initial-state box: y to"),
+        "min_speed_kt": _f(200.0, 80.0, 500.0, "initial-state box: airspeed from"),
+        "max_speed_kt": _f(250.0, 80.0, 500.0, "initial-state box: airspeed to"),
+        "min_gamma_deg": _f(-20.0, -89.0, 89.0, "initial-state box: flight-path angle from"),
+        "max_gamma_deg": _f(-10.0, -89.0, 89.0, "initial-state box: flight-path angle to"),
+        "min_heading_deg": _f(-20.0, -180.0, 180.0, "initial-state box: heading from"),
+        "max_heading_deg": _f(20.0, -180.0, 180.0, "initial-state box: heading to"),
+        "max_draws": Key("int", 200000, (1, 100000000), "inside/outside/boundary: give up (an error naming this key) after this many rejected draws"),
+    },
+    "guidance": {
+        "nominal": Key("str", "approach", ("approach", "pilot", "hold"), "the nominal guidance: 'approach' (glide slope, flare, centreline), 'pilot' (careless: random commands held for random intervals) or 'hold' (constant commands)"),
+        "rate_hz": _f(30.0, 1.0, 1000.0, "guidance and safety-controller rate (a divisor of [sim] rate_hz)"),
+        "pilot_min_hold_s": _f(1.0, 0.01, 600.0, "pilot: shortest time a command is held"),
+        "pilot_max_hold_s": _f(8.0, 0.01, 600.0, "pilot: longest time a command is held"),
+        "hold_alpha_deg": _f(8.0, -5.0, 25.0, "hold: the constant angle of attack"),
+        "hold_bank_deg": _f(0.0, -80.0, 80.0, "hold: the constant wind-axis bank"),
+    },
+    "controller": {
+        "enabled": Key("bool", True, (), "the least-restrictive safety controller on or off"),
+        "source": Key("str", "decomposition", ("decomposition", "6d"), "which envelope the controller guards: the two-time-scale decomposition or the direct 6D value function"),
+        "margin": _f(0.05, 0.0, 1.0, "take over when the state's envelope margin (dimensionless) falls below this"),
+        "hysteresis": _f(0.02, 0.0, 1.0, "hand back only when the margin is above margin + hysteresis"),
+    },
+    "sim": {
+        "rate_hz": _f(120.0, 30.0, 2000.0, "JSBSim integration rate"),
+        "max_time_s": _f(900.0, 1.0, 36000.0, "simulated-time limit of one run (then it ends as a failure)"),
+        "max_wall_s": _f(600.0, 1.0, 86400.0, "wall-clock limit of one run (then it ends as an error)"),
+    },
+    "campaign": {
+        "runs": Key("int", 24, (1, 10000000), "number of runs"),
+        "seed": Key("int", 1, (0, 2**63 - 1), "the campaign seed: run K draws its initial state and wind from (seed, K) alone"),
+    },
+    "logging": {
+        "mcap": Key("bool", True, (), "write run-K.mcap per run"),
+        "rerun": Key("bool", True, (), "write the campaign's rerun recording (every run)"),
+        "every_steps": Key("int", 1, (1, 100000), "log every this many guidance steps"),
     },
     "cones": {
         "sink_s": _f(5.0, 0.01, 1000.0, "sink-rate cone: sink <= max_sink + h / sink_s, so the allowed sink grows by 1 ft/s for every sink_s ft of height"),
@@ -223,6 +280,22 @@ def _resolve_wind(path, profile):
     return str(csv.resolve())
 
 
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,99}")
+
+
+def _check_name(path, name, from_file_name):
+    """The scenario name names the default output folder runs/<name>: it must be one plain
+    folder name (no separators, no '..', not absolute), so that nothing a scenario says
+    can write outside the output folder."""
+    if not _NAME.fullmatch(name) or ".." in name:
+        where = (f"the file name {path.name!r} gives the name {name!r}; set `name`" if from_file_name
+                 else f"name = {name!r}")
+        raise InputError(f"{path}: {where}: expected a plain folder name of letters, digits, '.', '_', '+' "
+                         "and '-' (starting with a letter or digit, at most 100 characters, no '..'), "
+                         "since it names the output folder runs/<name>")
+    return name
+
+
 def load(path):
     """Read and validate a scenario file; returns a Scenario in internal units."""
     path = Path(path)
@@ -240,8 +313,15 @@ def load(path):
     for section, lo, hi in [("flight_domain", "min_speed_kt", "max_speed_kt"),
                             ("flight_domain", "min_gamma_deg", "max_gamma_deg"),
                             ("controls", "min_alpha_deg", "max_alpha_deg"),
-                            ("touchdown", "min_speed_kt", "max_speed_kt")]:
+                            ("touchdown", "min_speed_kt", "max_speed_kt"),
+                            ("guidance", "pilot_min_hold_s", "pilot_max_hold_s")] + [
+                            ("initial", f"min_{q}", f"max_{q}") for q in ("altitude_ft", "x_ft", "y_ft", "speed_kt",
+                                                                           "gamma_deg", "heading_deg")]:
         _ordered(path, section, lo, hi, v)
+    ratio = v["sim"]["rate_hz"] / v["guidance"]["rate_hz"]
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise InputError(f"{path}: [guidance] rate_hz = {v['guidance']['rate_hz']:g}: expected a divisor of "
+                         f"[sim] rate_hz = {v['sim']['rate_hz']:g}")
     d, t, c = v["flight_domain"], v["touchdown"], v["cones"]
     if not (d["min_speed_kt"] <= t["min_speed_kt"] and t["max_speed_kt"] <= d["max_speed_kt"]):
         raise InputError(f"{path}: [touchdown] speeds {t['min_speed_kt']:g}..{t['max_speed_kt']:g} kt must lie "
@@ -263,7 +343,7 @@ def load(path):
                   heading_rad_per_ft=c["heading_deg_per_ft"] * RAD_PER_DEG)
     r = v["runway"]
     return Scenario(
-        name=v[""]["name"] or path.stem, source=path.resolve(),
+        name=_check_name(path, v[""]["name"] or path.stem, not v[""]["name"]), source=path.resolve(),
         vehicle_xml=_resolve_vehicle(path, v["vehicle"]["folder"]),
         runway=Runway(r["latitude_deg"], r["longitude_deg"], r["elevation_ft"], r["heading_deg"]),
         wind_profile=_resolve_wind(path, v["wind"]["profile"]),

@@ -15,8 +15,10 @@ mu (`fcs/bank-rad`, computed in rlv.xml), not the Euler roll angle.
 
 import math
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,7 +35,7 @@ NOSE_GEAR = 2
 ALPHA_TABLE_DEG = (-5.0, 25.0)
 MACH_TABLE = (0.2, 0.9)
 
-# The properties read every step, resolved once to nodes (a dictionary lookup per read
+# The properties of a full read, resolved once to nodes (a dictionary lookup per read
 # otherwise costs more than the step itself).
 _READ = (
     "position/lat-geod-rad", "position/long-gc-rad", "position/h-sl-ft",
@@ -43,23 +45,30 @@ _READ = (
     "fcs/bank-rad", "aero/beta-rad", "accelerations/Nz", "velocities/mach",
     "gear/unit[0]/AGL-ft", "gear/unit[1]/AGL-ft",
     "gear/unit[0]/WOW", "gear/unit[1]/WOW", "gear/unit[2]/WOW",
+    "contact/unit[3]/WOW", "contact/unit[4]/WOW", "contact/unit[5]/WOW", "contact/unit[6]/WOW",
     "simulation/sim-time-sec",
 )
-# Checked after every step: any contact, and the main-gear heights.
-_CONTACTS = tuple(f"gear/unit[{i}]/WOW" for i in range(3)) + tuple(f"contact/unit[{i}]/WOW" for i in range(3, 7))
-_STRUCTURE = _CONTACTS[3:]
-_GEAR_AGL = ("gear/unit[0]/AGL-ft", "gear/unit[1]/AGL-ft")
-# Below this gear height (ft) every step is read in full, so that a touchdown is
-# interpolated between two adjacent steps.
-_FULL_READ_BELOW_FT = 200.0
+# Every contact point (main and nose gear, nose tip, tail, wing tips): their heights
+# above the ground decide whether a contact is possible within the next steps.
+_CONTACT_AGL = ("gear/unit[0]/AGL-ft", "gear/unit[1]/AGL-ft", "gear/unit[2]/AGL-ft") + tuple(
+    f"contact/unit[{i}]/AGL-ft" for i in range(3, 7))
+# Bound on how fast any contact point can approach the ground beyond the vehicle's own
+# speed (ft/s): rotation (at most ~2 rad/s times the 45 ft from the CG to the nose tip)
+# and the change of velocity within one guidance interval, with room to spare.
+_POINT_SPEED_MARGIN_FPS = 200.0
+# What the loop sets at every guidance step: the commands and the NED wind.
+_INPUTS = ("fcs/alpha-cmd-deg", "fcs/bank-cmd-deg", "atmosphere/wind-north-fps", "atmosphere/wind-east-fps",
+           "atmosphere/wind-down-fps")
+_CLEARANCE_FT = 1.0
 
 
-@dataclass(frozen=True)
-class Sample:
+class Sample(NamedTuple):
     """One instant of a flight. state = (h, x, y, V, gamma, psi) in ft, ft, ft, ft/s,
     rad, rad (runway frame, V/gamma/psi air-relative); angles in rad; sink rate ft/s
     (positive down, ground-relative); xdot, ydot ground velocity (ft/s) in the runway
-    frame; load factor nz in g."""
+    frame; load factor nz in g; wind = (W_x, W_y) ft/s, the total wind JSBSim flies
+    (steady plus turbulence) in the runway frame. A NamedTuple: built at every guidance
+    step, it must be cheap."""
 
     t: float
     state: np.ndarray
@@ -74,6 +83,7 @@ class Sample:
     main_wow: bool
     nose_wow: bool
     structure_contact: bool
+    wind: tuple = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -140,9 +150,10 @@ class RLVSim:
         self.fdm = self._load(Path(aircraft_root))
         node = self.fdm.get_property_manager().get_node
         self._nodes = [node(p, False) for p in _READ]
-        self._contact_nodes = [node(p, False) for p in _CONTACTS]
-        self._structure_nodes = [node(p, False) for p in _STRUCTURE]
-        self._agl_nodes = [node(p, False) for p in _GEAR_AGL]
+        self._contact_agl_nodes = [node(p, False) for p in _CONTACT_AGL]
+        self._input_nodes = [node(p, False) for p in _INPUTS]
+        self._reach_below_gear_ft = self._contact_reach_ft()
+        self.jsbsim_s = 0.0  # wall time spent inside fdm.run(), s
         self._check_initial(state0, alpha0)
         self._initialise(state0, alpha0, bank0, wind0, turbulence)
         self._last = self.read()
@@ -240,48 +251,84 @@ class RLVSim:
         """Steady wind in the runway frame (ft/s, the direction the air moves towards),
         applied as JSBSim's NED wind from the next step on."""
         wn, we = self.frame.runway_to_ned(wx_fps, wy_fps)
-        self.fdm["atmosphere/wind-north-fps"] = wn
-        self.fdm["atmosphere/wind-east-fps"] = we
-        self.fdm["atmosphere/wind-down-fps"] = 0.0
+        _a, _b, north, east, down = self._input_nodes
+        north.set_double_value(wn)
+        east.set_double_value(we)
+        down.set_double_value(0.0)
 
     def command(self, alpha_rad, bank_rad):
         """Angle-of-attack and wind-axis bank commands (rad) for the inner loop."""
-        self.fdm["fcs/alpha-cmd-deg"] = math.degrees(alpha_rad)
-        self.fdm["fcs/bank-cmd-deg"] = math.degrees(bank_rad)
+        alpha, bank = self._input_nodes[0], self._input_nodes[1]
+        alpha.set_double_value(math.degrees(alpha_rad))
+        bank.set_double_value(math.degrees(bank_rad))
 
     def step(self, n=1):
         """Advance n flight-model steps; returns the new Sample. Stops early, with
-        `touchdown` set, at the first ground contact of any gear or structure."""
-        fdm, contacts, agl = self.fdm, self._contact_nodes, self._agl_nodes
-        for k in range(n):
-            if not fdm.run():
+        `touchdown` set, at the first ground contact of any gear or structure.
+
+        While every contact point is higher than it can descend in n steps, the steps
+        run back to back with nothing read in between (the cheap path, most of a flight);
+        nearer the ground every step is read, so that the first contact is caught on the
+        step it happens and interpolated from the step before."""
+        fdm, clock = self.fdm, time.perf_counter
+        if self._clear_of_ground(n):
+            t0 = clock()
+            for _ in range(n):
+                if not fdm.run():
+                    self.jsbsim_s += clock() - t0
+                    raise RuntimeError("JSBSim stopped the simulation")
+            self.jsbsim_s += clock() - t0
+            self._last = self.read()
+            return self._last
+        for _ in range(n):
+            t0 = clock()
+            ok = fdm.run()
+            self.jsbsim_s += clock() - t0
+            if not ok:
                 raise RuntimeError("JSBSim stopped the simulation")
-            touching = any(c.get_double_value() > 0.5 for c in contacts)
-            low = min(a.get_double_value() for a in agl) < _FULL_READ_BELOW_FT
-            if touching or low or k == n - 1:
-                now = self.read()
-                if touching and self.touchdown is None:
-                    self.touchdown = self._interpolate_touchdown(self._last, now)
-                    self._last = now
-                    return now
+            now = self.read()
+            if (now.main_wow or now.nose_wow or now.structure_contact) and self.touchdown is None:
+                self.touchdown = self._interpolate_touchdown(self._last, now)
                 self._last = now
+                return now
+            self._last = now
         return self._last
+
+    def _clear_of_ground(self, n):
+        """Whether no contact point can reach the ground within n steps: its height
+        above the ground exceeds n dt times (ground speed + a rotation margin). High up,
+        the main-gear height less the farthest any contact point can be below the main
+        gear decides without reading a property; lower, the contact heights do."""
+        last = self._last
+        speed = math.sqrt(last.xdot * last.xdot + last.ydot * last.ydot + last.sink_rate * last.sink_rate)
+        reach = n * self.dt * (speed + _POINT_SPEED_MARGIN_FPS) + _CLEARANCE_FT
+        if last.state[0] - self._reach_below_gear_ft > reach:
+            return True
+        return min(c.get_double_value() for c in self._contact_agl_nodes) > reach
+
+    def _contact_reach_ft(self):
+        """The largest distance (ft) from a main-gear contact point to any contact point:
+        in any attitude no contact point is further below the main gear."""
+        def position(unit):
+            base = f"gear/unit[{unit}]" if unit < 3 else f"contact/unit[{unit}]"
+            return np.array([self.fdm[f"{base}/{axis}-position"] for axis in "xyz"]) / 12.0
+        points = [position(i) for i in range(len(_CONTACT_AGL))]
+        return max(float(np.linalg.norm(p - points[m])) for m in MAIN_GEAR for p in points)
 
     def read(self):
         """The current Sample, computed from JSBSim's properties."""
         (lat, lon, alt, vn, ve, vd, wn, we, wd, vt, alpha, bank, beta, nz, mach,
-         agl0, agl1, wow0, wow1, wow2, t) = (n.get_double_value() for n in self._nodes)
-        x, y, _h = self.frame.position(lat, lon, alt)
+         agl0, agl1, wow0, wow1, wow2, s3, s4, s5, s6, t) = [n.get_double_value() for n in self._nodes]
+        frame = self.frame
+        x, y, _h = frame.position(lat, lon, alt)
         an, ae, ad = vn - wn, ve - we, vd - wd
-        gamma = math.atan2(-ad, math.hypot(an, ae))
-        psi = wrap_angle(math.atan2(ae, an) - self.frame.heading_rad)
-        state = np.array([min(agl0, agl1), x, y, vt, gamma, psi])
-        xdot, ydot = self.frame.ned_to_runway(vn, ve)
-        return Sample(t, state, alpha, bank, beta, nz, mach, vd, xdot, ydot,
-                      wow0 > 0.5 or wow1 > 0.5, wow2 > 0.5, self._structure_contact())
-
-    def _structure_contact(self):
-        return any(c.get_double_value() > 0.5 for c in self._structure_nodes)
+        gamma = math.atan2(-ad, math.sqrt(an * an + ae * ae))
+        psi = wrap_angle(math.atan2(ae, an) - frame.heading_rad)
+        c, s = frame.cos_h, frame.sin_h
+        return Sample(t, np.array((agl0 if agl0 < agl1 else agl1, x, y, vt, gamma, psi)),
+                      alpha, bank, beta, nz, mach, vd, vn * c + ve * s, -vn * s + ve * c,
+                      wow0 > 0.5 or wow1 > 0.5, wow2 > 0.5, s3 + s4 + s5 + s6 > 0.5,
+                      (wn * c + we * s, -wn * s + we * c))
 
     def _interpolate_touchdown(self, before, after):
         h0, h1 = before.state[0], after.state[0]

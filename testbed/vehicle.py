@@ -128,9 +128,13 @@ def _element(root, path, key):
 
 
 def _quantity(root, path, key, kind) -> float:
-    """The number in element `key` converted to the internal unit of `kind`."""
+    """The number in element `key` converted to the internal unit of `kind`; it must be
+    positive (a mass, an inertia, an area or a length)."""
     element = _element(root, path, key)
-    return _number(element.text, path, f"<{key}>") * _factor(element, path, key, kind)
+    value = _number(element.text, path, f"<{key}>") * _factor(element, path, key, kind)
+    if not value > 0.0:
+        raise InputError(f"{path}: <{key}> is {element.text.strip()!r}, expected a positive number")
+    return value
 
 
 def _cg_in(root, path) -> tuple:

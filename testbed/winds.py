@@ -23,6 +23,9 @@ from testbed.errors import InputError
 COLUMNS = ("altitude_ft", "mean_wx_fps", "mean_wy_fps", "sigma_wx_fps", "sigma_wy_fps")
 DEFAULT_CORRELATION_LENGTH_FT = 2000.0
 _MAX_GRID_POINTS = 2001
+# Table altitudes (ft above the runway) accepted: scenarios reach 60,000 ft, and a wider
+# table would need more than _MAX_GRID_POINTS sampling nodes at the default correlation length.
+ALTITUDE_RANGE_FT = (-1000.0, 100000.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,6 +62,11 @@ class WindProfile:
             if bad.size:
                 raise InputError(f"{self.source}: column {name}, data row {bad[0] + 1}: "
                                  f"{getattr(self, name)[bad[0]]}, expected sigma >= 0")
+        bad = np.flatnonzero((h < ALTITUDE_RANGE_FT[0]) | (h > ALTITUDE_RANGE_FT[1]))
+        if bad.size:
+            raise InputError(f"{self.source}: column altitude_ft, data row {bad[0] + 1}: {h[bad[0]]}, "
+                             f"expected a height above the runway in [{ALTITUDE_RANGE_FT[0]:g}, "
+                             f"{ALTITUDE_RANGE_FT[1]:g}] ft")
         bad = np.flatnonzero(np.diff(h) <= 0.0)
         if bad.size:
             raise InputError(f"{self.source}: column altitude_ft, data row {bad[0] + 2}: "
@@ -93,15 +101,24 @@ def load_profile(path=None) -> WindProfile:
         resource = resources.files("testbed") / "data" / "winds_default.csv"
         return _parse_csv(resource.read_text(), str(resource))
     try:
-        with open(path, newline="") as f:
+        with open(path, newline="", encoding="utf-8") as f:
             text = f.read()
     except OSError as exc:
         raise InputError(f"{path}: cannot read the wind profile ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: the wind profile is not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     return _parse_csv(text, str(path))
 
 
 def _parse_csv(text, source) -> WindProfile:
     reader = csv.reader(io.StringIO(text))
+    try:
+        return _parse_rows(reader, source)
+    except csv.Error as exc:  # e.g. a stray carriage return inside a field
+        raise InputError(f"{source}, line {reader.line_num}: not a CSV row ({exc})") from None
+
+
+def _parse_rows(reader, source) -> WindProfile:
     header = [name.strip() for name in next(reader, [])]
     missing = [c for c in COLUMNS if c not in header]
     extra = [c for c in header if c not in COLUMNS]

@@ -1,0 +1,99 @@
+"""Campaign throughput: runs per second of the quickstart scenario with 1 and 2 workers
+(scaling efficiency), and the share of the workers' wall time spent inside JSBSim's own
+stepping (the sum of the rows' jsbsim_s over workers x campaign wall time, and over the
+sum of the rows' wall_s).
+
+    python benchmarks/bench_campaign.py [--json] [--runs N] [--repeats R] [--scenario FILE]
+
+The envelope is computed or loaded from the cache first and not timed (nor is its
+loading in each campaign); each timed campaign starts in a fresh folder, and its time
+runs from the start of flying to the last row, so it includes starting the worker
+processes and writing the store, the MCAP logs and the rerun recording, but not the
+report. Medians over the repeats. Targets: 2 workers at least 1.8 times the
+throughput of 1; at least 60 % of the wall time inside JSBSim. Prints one JSON object
+as its last line.
+"""
+
+import argparse
+import json
+import os
+import re
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from testbed import envelope, scenario
+from testbed.campaign import cache_dir, run_campaign
+from testbed.store import FILENAME, Store
+
+ROOT = Path(__file__).resolve().parent.parent
+TARGET_SPEEDUP, TARGET_JSBSIM = 1.8, 0.60
+
+
+def _scenario_copy(path, runs, folder):
+    """The scenario text with [campaign] runs = runs, written into folder."""
+    text = Path(path).read_text()
+    if runs is not None:
+        text, n = re.subn(r"(?m)^runs\s*=\s*\d+", f"runs = {runs}", text)
+        if n != 1:
+            raise SystemExit(f"{path}: cannot set the run count (expected one 'runs = N' line)")
+    copy = Path(folder) / Path(path).name
+    copy.write_text(text)
+    return copy
+
+
+def _one(path, workers, folder):
+    out = Path(folder) / f"w{workers}-{time.monotonic_ns()}"
+    marks = {}
+
+    def progress(line):  # the flying starts after the line announcing it (the envelope is loaded by then)
+        if line.startswith("campaign "):
+            marks["flying"] = time.perf_counter()
+
+    run_campaign(path, out, workers=workers, report=False, progress=progress)
+    elapsed = time.perf_counter() - marks["flying"]
+    with Store.open(out / FILENAME) as store:
+        rows = store.rows()
+    jsbsim, wall = sum(r["jsbsim_s"] for r in rows), sum(r["wall_s"] for r in rows)
+    return {"runs_per_s": len(rows) / elapsed, "elapsed_s": elapsed,
+            "jsbsim_of_worker_wall": jsbsim / (workers * elapsed), "jsbsim_of_run_wall": jsbsim / wall}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print only the JSON line")
+    ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "quickstart.toml"))
+    ap.add_argument("--runs", type=int, help="runs per campaign (default: the scenario's)")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    say = (lambda *_a: None) if args.json else (lambda *a: print(*a, file=sys.stderr))
+    scn = scenario.load(args.scenario)
+    envelope.compute_or_load(envelope.Problem.from_scenario(scn), cache_dir(), progress=say)
+    result = {"benchmark": "campaign", "scenario": scn.name, "cpu_count": os.cpu_count(),
+              "load_average_1min_before": os.getloadavg()[0], "repeats": args.repeats}
+    with tempfile.TemporaryDirectory() as folder:
+        path = _scenario_copy(args.scenario, args.runs, folder)
+        result["runs"] = scenario.load(path).raw["campaign"]["runs"]
+        for workers in (1, 2):
+            trials = []
+            for i in range(args.repeats):
+                trials.append(_one(path, workers, folder))
+                say(f"{workers} worker(s), repeat {i + 1}: {trials[-1]}")
+            result[f"workers_{workers}"] = {
+                "runs_per_s": [round(t["runs_per_s"], 4) for t in trials],
+                "runs_per_s_median": statistics.median(t["runs_per_s"] for t in trials),
+                "jsbsim_fraction_of_worker_wall_median": statistics.median(t["jsbsim_of_worker_wall"] for t in trials),
+                "jsbsim_fraction_of_run_wall_median": statistics.median(t["jsbsim_of_run_wall"] for t in trials)}
+    speedup = result["workers_2"]["runs_per_s_median"] / result["workers_1"]["runs_per_s_median"]
+    result.update(speedup_2_vs_1=speedup, scaling_efficiency=speedup / 2,
+                  load_average_1min_after=os.getloadavg()[0],
+                  targets={"speedup_2_vs_1": TARGET_SPEEDUP, "jsbsim_fraction": TARGET_JSBSIM},
+                  meets_speedup=speedup >= TARGET_SPEEDUP,
+                  meets_jsbsim_fraction=result["workers_1"]["jsbsim_fraction_of_worker_wall_median"] >= TARGET_JSBSIM)
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,381 @@
+"""Monte-Carlo campaigns: fly every run of a scenario, on this machine or a Dask cluster,
+into one results store (`glideback campaign SCENARIO.toml`).
+
+Order of work, so that a bad input costs nothing: the scenario is validated and the
+output folder checked before anything is written; the envelope is computed or loaded
+once, here in the parent (cache `$GLIDEBACK_CACHE`, else ~/.cache/glideback), and copied
+to `OUT/envelope.npz`; then every run index missing from `OUT/results.sqlite` is flown:
+in this process (workers=1), in local worker processes (spawned, one numba and OpenMP
+thread each, the scenario and envelope loaded once per worker), or on a Dask cluster
+(the scenario object and the envelope file's bytes are sent to the workers, which need
+only the installed package and the vehicle folder at the same path). The parent commits
+each row as its run completes, appends the run to the campaign's rerun recording, and
+prints a progress line with the run's result. Each run's MCAP log is written by the
+worker that flew it, under `OUT/runs/` (on a cluster: a folder the workers can write,
+at the same path). Run K depends on (seed, K) alone, so the rows are the same whatever
+flies them and in whatever order.
+
+Ctrl-C (or a crash) loses no finished run; `--resume` then flies only the missing
+indices into the same store, and refuses a store made from another scenario or another
+envelope. The rerun recording of a resumed campaign is continued in
+`campaign-resume-N.rrd` beside the first (open them together: `rerun OUT/*.rrd`).
+"""
+
+import hashlib
+import math
+import os
+import shutil
+import signal
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from importlib.metadata import version
+from multiprocessing import get_context
+from pathlib import Path
+
+from testbed import scenario as scenario_mod
+from testbed.errors import InputError
+from testbed.store import FILENAME, Store
+from testbed.units import FPS_PER_KT
+
+ENVELOPE_FILE = "envelope.npz"
+RUNS_DIR = "runs"
+IN_FLIGHT_PER_WORKER = 2  # runs queued per worker: enough to keep it busy, few to cancel
+
+
+def cache_dir():
+    """Where envelopes are cached: $GLIDEBACK_CACHE, else ~/.cache/glideback."""
+    return Path(os.environ.get("GLIDEBACK_CACHE") or Path.home() / ".cache" / "glideback")
+
+
+def code_version():
+    """The package version and a digest of the reach and testbed sources."""
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for path in sorted([*root.joinpath("reach").rglob("*.py"), *root.joinpath("testbed").glob("*.py")]):
+        h.update(path.relative_to(root).as_posix().encode())
+        h.update(path.read_bytes())
+    return f"{version('glideback')}+{h.hexdigest()[:12]}"
+
+
+@dataclass(frozen=True)
+class CampaignResult:
+    """What a call flew: the folder, the runs stored in all (of `total`), the runs flown
+    now, the landed runs stored, and whether it stopped before the end (Ctrl-C or max_runs)."""
+
+    out_dir: Path
+    stored: int
+    total: int
+    flown: int
+    landed: int
+    interrupted: bool
+
+
+def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resume=False,
+                 progress=None, max_runs=None, report=True):
+    """Fly the campaign of `scenario_path` into `out_dir` (default runs/<scenario name>).
+
+    workers: local processes (default os.cpu_count(); 1 flies in this process);
+    scheduler: a Dask scheduler address (then `workers` is ignored); resume: continue the
+    campaign already in out_dir; progress: a callable taking one line of text (default:
+    print to stderr); max_runs: fly at most this many of the missing runs, then stop;
+    report: write summary.json, summary.md and the plots when every run is stored.
+    Raises InputError (before writing anything) for a bad scenario or output folder."""
+    progress = progress or _stderr
+    scenario_path = Path(scenario_path)
+    scn = scenario_mod.load(scenario_path)
+    text = scenario_path.read_text(encoding="utf-8")
+    sha = hashlib.sha256(text.encode()).hexdigest()
+    out_dir = Path(out_dir) if out_dir is not None else Path("runs") / scn.name
+    previous = _check_out_dir(out_dir, scenario_path, sha, resume)
+    if workers is not None and workers < 1:
+        raise InputError(f"--workers {workers}: expected at least 1")
+
+    from testbed import envelope as envelope_mod
+    problem = envelope_mod.Problem.from_scenario(scn)
+    env, env_cache_path, _loaded = envelope_mod.compute_or_load(problem, cache_dir(), progress)
+    from testbed.flyrun import setup
+    setup(scn, env, out_dir / ENVELOPE_FILE)  # what fly_run checks once per scenario, checked before any output
+    if previous is not None and previous["envelope_key"] != env.meta.get("key"):
+        raise InputError(f"{out_dir}: the campaign there was flown with envelope {previous['envelope_key'][:16]}, "
+                         f"but the scenario now gives {str(env.meta.get('key'))[:16]} (the code, vehicle or winds "
+                         "changed); start a new campaign in another folder")
+
+    created = not out_dir.exists()
+    store = None
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / RUNS_DIR).mkdir(exist_ok=True)
+        env_path = out_dir / ENVELOPE_FILE
+        if previous is None:
+            shutil.copyfile(env_cache_path, env_path)
+            campaign = dict(name=scn.name, scenario_path=str(scn.source), scenario_text=text, scenario_sha256=sha,
+                            seed=scn.raw["campaign"]["seed"], runs=scn.raw["campaign"]["runs"],
+                            code_version=code_version(), envelope_key=env.meta.get("key", ""),
+                            started_utc=datetime.now(timezone.utc).isoformat(timespec="seconds"))
+            store = Store.create(out_dir / FILENAME, campaign)
+        else:
+            if not env_path.is_file():
+                shutil.copyfile(env_cache_path, env_path)
+            store = Store.open(out_dir / FILENAME)
+            if previous["code_version"] != code_version():
+                progress(f"note: the campaign was started with code {previous['code_version']}, "
+                         f"resumed with {code_version()}")
+    except BaseException:
+        if store is not None:
+            store.close()
+        if created:
+            shutil.rmtree(out_dir, ignore_errors=True)
+        raise
+
+    with store:
+        total = scn.raw["campaign"]["runs"]
+        done = store.done()
+        missing = [k for k in range(total) if k not in done]
+        todo = missing if max_runs is None else missing[:max_runs]
+        landed = sum(1 for r in store.rows() if r["landed"])
+        progress(f"campaign {scn.name!r}: {total} runs, {len(done)} stored, flying {len(todo)} into {out_dir}")
+        bar = _Progress(total, len(done), landed, progress)
+        rerun_log = _open_rerun(out_dir, scn, env) if scn.raw["logging"]["rerun"] and todo else None
+        interrupted = False
+        try:
+            def finished(row, record):
+                store.add(row)
+                if rerun_log is not None and record is not None:
+                    rerun_log.add(record)
+                bar.update(row)
+
+            if scheduler is not None:
+                _fly_dask(scheduler, scn, env_path, out_dir, todo, finished)
+            elif (workers or os.cpu_count() or 1) == 1 or len(todo) <= 1:
+                _fly_serial(scn, env, env_path, out_dir, todo, finished)
+            else:
+                _fly_processes(workers or os.cpu_count(), scn, env_path, out_dir, todo, finished)
+        except KeyboardInterrupt as exc:
+            interrupted = True
+            if rerun_log is not None:
+                rerun_log.close(error=exc)
+            progress(f"interrupted: {bar.stored} of {total} runs stored in {store.path}; "
+                     f"`glideback campaign {scenario_path} --out {out_dir} --resume` flies the rest")
+        except BaseException as exc:
+            if rerun_log is not None:
+                rerun_log.close(error=exc)
+            if created and not store.done():  # e.g. no initial state can be drawn: leave nothing behind
+                store.close()
+                shutil.rmtree(out_dir, ignore_errors=True)
+            raise
+        if rerun_log is not None:
+            rerun_log.close()
+        stored = len(store.done())
+    complete = stored == total
+    if report and complete:
+        from testbed.report import write_report
+        write_report(out_dir, csv=True, progress=progress)
+    return CampaignResult(out_dir, stored, total, bar.flown, bar.landed, interrupted or not complete)
+
+
+def _check_out_dir(out_dir, scenario_path, sha, resume):
+    """The campaign row of the resumable store in out_dir, or None for a fresh start;
+    InputError for a folder that cannot take this campaign."""
+    if not out_dir.exists():
+        return None
+    if not out_dir.is_dir():
+        raise InputError(f"{out_dir}: not a folder (expected an output folder for the campaign)")
+    if not any(out_dir.iterdir()):
+        return None
+    if not (out_dir / FILENAME).is_file():
+        raise InputError(f"{out_dir}: the folder is not empty and holds no campaign ({FILENAME}); "
+                         "choose another --out")
+    with Store.open(out_dir / FILENAME) as store:
+        previous, stored = store.campaign(), len(store.done())
+    if previous["scenario_sha256"] != sha:
+        raise InputError(f"{out_dir}: holds a campaign of another scenario ({previous['scenario_path']}, "
+                         f"sha256 {previous['scenario_sha256'][:12]}), not of {scenario_path} "
+                         f"(sha256 {sha[:12]}); choose another --out")
+    if not resume:
+        raise InputError(f"{out_dir}: already holds this campaign ({stored} of {previous['runs']} runs stored); "
+                         "add --resume to fly the missing runs, `glideback report` to rebuild the report, "
+                         "or choose another --out")
+    return previous
+
+
+def _open_rerun(out_dir, scn, env):
+    from testbed.report import envelope_profile_strips
+    from testbed.rerunlog import RerunCampaignLog
+    path, n = out_dir / "campaign.rrd", 0
+    while path.exists() or path.with_name(f"{path.stem}.interrupted.rrd").exists():
+        n += 1
+        path = out_dir / f"campaign-resume-{n}.rrd"
+    return RerunCampaignLog(path, runway_box_ft=scn.raw["touchdown"]["half_length_ft"],
+                            envelope_slice=envelope_profile_strips(env, scn.raw["flight_domain"]))
+
+
+# Flying ----------------------------------------------------------------------------------------
+
+def _fly_one(scn, env, env_path, out_dir, k, rerun):
+    """One run through testbed.flyrun: (row, its FlightData for the rerun recording or None)."""
+    from testbed.flyrun import fly_run
+    result = fly_run(scn, k, out_dir, env, envelope_path=env_path, log_rerun_record=rerun)
+    return result if rerun else (result, None)
+
+
+def _fly_serial(scn, env, env_path, out_dir, todo, finished):
+    rerun = scn.raw["logging"]["rerun"]
+    for k in todo:
+        finished(*_fly_one(scn, env, env_path, out_dir, k, rerun))
+
+
+_WORKER = {}
+
+
+def _init_worker(scn, env_path, out_dir):
+    """Process-pool initializer: one thread for numba and OpenMP (set before numba is first
+    imported in this process), Ctrl-C left to the parent, the envelope loaded once."""
+    os.environ["NUMBA_NUM_THREADS"] = "1"
+    os.environ["OMP_NUM_THREADS"] = "1"
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from testbed import envelope as envelope_mod
+    _WORKER.update(scn=scn, env=envelope_mod.load(env_path), env_path=env_path, out_dir=out_dir)
+
+
+def _worker_fly(k):
+    w = _WORKER
+    return _fly_one(w["scn"], w["env"], w["env_path"], w["out_dir"], k, w["scn"].raw["logging"]["rerun"])
+
+
+def _fly_processes(workers, scn, env_path, out_dir, todo, finished):
+    workers = min(workers, len(todo))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                               initializer=_init_worker, initargs=(scn, env_path, out_dir))
+    queue, pending = list(reversed(todo)), {}
+    try:
+        while queue or pending:
+            while queue and len(pending) < IN_FLIGHT_PER_WORKER * workers:
+                k = queue.pop()
+                pending[pool.submit(_worker_fly, k)] = k
+            ready, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in ready:
+                k = pending.pop(future)
+                try:
+                    result = future.result()
+                except BrokenProcessPool:
+                    raise RuntimeError(f"a worker process died (killed, or crashed in native code) with run {k} "
+                                       f"among runs {sorted([k, *pending.values()])} in flight; the finished runs are "
+                                       "stored, and --resume with --workers 1 flies the rest in this process") from None
+                finished(*result)
+    except BaseException:
+        for future in pending:
+            future.cancel()
+        for process in list(getattr(pool, "_processes", {}).values()):  # runs in flight are abandoned
+            process.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+_DASK_ENVELOPES = {}
+
+
+def _dask_fly(scn, env_bytes, env_sha, out_dir, k):
+    """A Dask task: run K with the envelope whose file bytes were scattered to the worker
+    (loaded once per worker process, checked against its SHA-256)."""
+    cached = _DASK_ENVELOPES.get(env_sha)
+    if cached is None:
+        import tempfile
+        from testbed import envelope as envelope_mod
+        if hashlib.sha256(env_bytes).hexdigest() != env_sha:
+            raise ValueError("envelope bytes do not match their SHA-256")
+        env_path = Path(tempfile.gettempdir()) / f"glideback-envelope-{env_sha[:16]}.npz"
+        tmp = env_path.with_name(f"{env_path.name}.{os.getpid()}.part")
+        tmp.write_bytes(env_bytes)
+        tmp.replace(env_path)
+        cached = _DASK_ENVELOPES[env_sha] = (envelope_mod.load(env_path), env_path)
+    env, env_path = cached
+    Path(out_dir, RUNS_DIR).mkdir(parents=True, exist_ok=True)
+    return _fly_one(scn, env, env_path, out_dir, k, scn.raw["logging"]["rerun"])
+
+
+def _fly_dask(address, scn, env_path, out_dir, todo, finished):
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise InputError("--scheduler needs Dask: python -m pip install 'dask[distributed]'") from None
+    try:
+        client = Client(address, timeout="30s")
+    except (OSError, TimeoutError) as exc:
+        raise InputError(f"--scheduler {address}: cannot reach the Dask scheduler ({exc})") from None
+    with client:
+        data = env_path.read_bytes()
+        env_future, sha = client.scatter(data, broadcast=True), hashlib.sha256(data).hexdigest()
+        target = str(out_dir.resolve())  # the workers' working folders are not ours
+
+        def submit(k):
+            return client.submit(_dask_fly, scn, env_future, sha, target, k, pure=False)
+
+        queue = list(reversed(todo))
+        window = IN_FLIGHT_PER_WORKER * max(1, sum(client.nthreads().values()))
+        futures = as_completed([submit(queue.pop()) for _ in range(min(window, len(queue)))])
+        try:
+            for future in futures:
+                finished(*future.result())
+                if queue:
+                    futures.add(submit(queue.pop()))
+        except BaseException:
+            client.cancel(list(futures.futures))
+            raise
+
+
+class _Progress:
+    """A progress line per finished run: a bar, runs stored of total, landed so far, ETA
+    from this session's rate, and the run's result."""
+
+    WIDTH = 20
+
+    def __init__(self, total, stored, landed, out):
+        self.total, self.stored, self.landed, self.out = total, stored, landed, out
+        self.flown, self.started = 0, time.monotonic()
+
+    def update(self, row):
+        self.flown += 1
+        self.stored += 1
+        self.landed += 1 if row["landed"] else 0
+        elapsed = time.monotonic() - self.started
+        eta = (self.total - self.stored) * elapsed / self.flown
+        fill = round(self.WIDTH * self.stored / self.total)
+        self.out(f"[{'#' * fill}{'.' * (self.WIDTH - fill)}] {self.stored}/{self.total} runs, "
+                 f"{self.landed} landed, ETA {_clock(eta)} | {_describe(row)}")
+
+
+def _describe(row):
+    m = row["margin0"]
+    margin = "off the grid" if m is None or math.isnan(m) else f"margin {m:+.3f}"
+    what = f"run {row['run_index']} ({row['grp']}, {margin}): {row['outcome']}"
+    if row["reason"]:
+        what += f" ({row['reason']})"
+    if row["td_x_ft"] is not None:
+        what += (f", touchdown x {row['td_x_ft']:.0f} ft, y {row['td_y_ft']:.0f} ft, sink {row['td_sink_fps']:.1f} ft/s, "
+                 f"{row['td_speed_fps'] / FPS_PER_KT:.0f} kt")
+    return what + f", {row['interventions']} interventions"
+
+
+def _clock(seconds):
+    seconds = round(seconds)
+    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
+
+
+def _stderr(line):
+    print(line, file=sys.stderr, flush=True)
+
+
+def cli(args):
+    """`glideback campaign`: exit 0 when every run is stored (the summary on stdout), 130
+    when interrupted."""
+    result = run_campaign(args.scenario, args.out, workers=args.workers, scheduler=args.scheduler,
+                          resume=args.resume)
+    if result.interrupted:
+        return 130
+    print((result.out_dir / "summary.md").read_text(encoding="utf-8"))
+    return 0

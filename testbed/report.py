@@ -1,0 +1,348 @@
+"""The report of a campaign, rebuilt from its results store: `summary.json`, `summary.md`
+and PNG plots in `plots/`, in the campaign's output folder (`glideback report DIR`).
+
+Runs are split by where they started: `inside` the envelope, near its `boundary`, or
+`outside` (the row's group, testbed.initial: a start drawn from the plain box is placed
+by its initial margin there). For each group: runs,
+landed (touchdown within every constraint), the success rate with its 95 % Wilson score
+interval, the outcome counts, the violation rate of each touchdown constraint among the
+runs that touched down, failure reasons, and the safety controller's interventions.
+
+Plots (matplotlib, Agg backend, no display needed): touchdown dispersion over the runway
+box, sink-rate and touchdown-speed histograms with their limits, success against the
+initial margin, and ground tracks and height profiles over envelope slices, read from the
+runs' MCAP logs (`runs/run-K.mcap`, channel /state) when they were written.
+"""
+
+import json
+import math
+import sys
+import tomllib
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from testbed import scenario as scenario_mod
+from testbed.store import FILENAME, Store
+from testbed.units import FPS_PER_KT
+
+GROUPS = ("inside", "boundary", "outside")
+CONSTRAINTS = ("sink", "speed", "x", "y", "heading", "contact")
+OUTCOMES = ("landed", "touchdown_violation", "failure", "error")
+Z95 = 1.959963984540054  # two-sided 95 % normal quantile
+MAX_TRACKS = 200          # trajectories drawn at most (the first run indices)
+
+
+def wilson_interval(successes, n, z=Z95):
+    """The Wilson score interval [low, high] of a binomial proportion; [0, 1] for n = 0."""
+    if n == 0:
+        return [0.0, 1.0]
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return [max(0.0, centre - half), min(1.0, centre + half)]
+
+
+def _stats(rows):
+    n = len(rows)
+    landed = sum(1 for r in rows if r["landed"])
+    touched = [r for r in rows if r["ok_sink"] is not None]
+    violations = {c: (sum(1 for r in touched if not r[f"ok_{c}"]) / len(touched) if touched else None)
+                  for c in CONSTRAINTS}
+    intervened = [r for r in rows if r["interventions"]]
+    return {
+        "runs": n, "landed": landed,
+        "success_rate": landed / n if n else None, "ci95": wilson_interval(landed, n),
+        "outcomes": {o: sum(1 for r in rows if r["outcome"] == o) for o in OUTCOMES},
+        "touchdowns": len(touched),
+        "violation_rates": violations,
+        "reasons": dict(Counter(r["reason"] for r in rows if r["reason"]).most_common()),
+        "interventions": {
+            "runs_with_intervention": len(intervened),
+            "mean_count": float(np.mean([r["interventions"] for r in rows])) if rows else None,
+            "mean_time_s": float(np.mean([r["intervention_s"] for r in rows])) if rows else None,
+        },
+        "min_margin": _finite_min(r["min_margin"] for r in rows),
+    }
+
+
+def _finite_min(values):
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return min(finite) if finite else None
+
+
+def summarize(rows, campaign):
+    """The summary dict of the stored rows of a campaign (its campaign-table row)."""
+    raw = _raw(campaign)
+    initial = raw["initial"]
+    by_group = {g: [] for g in GROUPS}
+    for r in rows:
+        if r["grp"] not in by_group:
+            raise ValueError(f"run {r['run_index']}: group {r['grp']!r}, expected one of {', '.join(GROUPS)}")
+        by_group[r["grp"]].append(r)
+    overall = _stats(rows)
+    return {
+        "scenario": campaign["name"], "seed": campaign["seed"], "code_version": campaign["code_version"],
+        "planned_runs": campaign["runs"], "runs": len(rows), "complete": len(rows) == campaign["runs"],
+        "landed": overall["landed"], "success_rate": overall["success_rate"], "ci95": overall["ci95"],
+        "guidance": raw["guidance"]["nominal"], "controller": raw["controller"]["enabled"],
+        "initial_distribution": initial["distribution"], "wind_mode": raw["wind_sampling"]["mode"],
+        "limits": dict(raw["touchdown"]),
+        "groups": {g: _stats(rs) for g, rs in by_group.items()},
+        "all": overall,
+        "wall_s": float(sum(r["wall_s"] or 0.0 for r in rows)),
+        "jsbsim_s": float(sum(r["jsbsim_s"] or 0.0 for r in rows)),
+    }
+
+
+def _raw(campaign):
+    """The scenario's validated values (file units) from the text kept in the store."""
+    return scenario_mod.validate(tomllib.loads(campaign["scenario_text"]), campaign["scenario_path"])
+
+
+def _pct(x):
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def markdown(summary):
+    """summary.md: the human-readable tables."""
+    s, lim = summary, summary["limits"]
+    lines = [f"# Campaign `{s['scenario']}`", "",
+             f"{s['runs']} of {s['planned_runs']} runs{'' if s['complete'] else ' (incomplete: resume to fly the rest)'}, "
+             f"seed {s['seed']}, guidance `{s['guidance']}`, safety controller {'on' if s['controller'] else 'off'}, "
+             f"initial states `{s['initial_distribution']}`, winds `{s['wind_mode']}`, code {s['code_version']}.", "",
+             f"Landed = touchdown with sink <= {lim['max_sink_fps']:g} ft/s, speed {lim['min_speed_kt']:g} to "
+             f"{lim['max_speed_kt']:g} kt, |x| <= {lim['half_length_ft']:g} ft, |y| <= {lim['half_width_ft']:g} ft, "
+             f"|heading| <= {lim['max_heading_deg']:g} deg, on the main gear only.", "",
+             "| start | runs | landed | success rate | 95 % CI (Wilson) | touchdown violation | failure | error |",
+             "|---|---:|---:|---:|---|---:|---:|---:|"]
+    for name, g in list(s["groups"].items()) + [("all", s["all"])]:
+        lo, hi = g["ci95"]
+        lines.append(f"| {name} | {g['runs']} | {g['landed']} | {_pct(g['success_rate'])} | "
+                     f"[{100 * lo:.1f}, {100 * hi:.1f}] % | {g['outcomes']['touchdown_violation']} | "
+                     f"{g['outcomes']['failure']} | {g['outcomes']['error']} |")
+    lines += ["", "Violation rate of each touchdown constraint, among the runs that touched down:", "",
+              "| start | touchdowns | " + " | ".join(CONSTRAINTS) + " |", "|---|---:|" + "---:|" * len(CONSTRAINTS)]
+    for name, g in list(s["groups"].items()) + [("all", s["all"])]:
+        lines.append(f"| {name} | {g['touchdowns']} | " + " | ".join(_pct(g["violation_rates"][c]) for c in CONSTRAINTS) + " |")
+    lines += ["", "| start | runs with an intervention | mean interventions | mean time under the controller | lowest margin |",
+              "|---|---:|---:|---:|---:|"]
+    for name, g in list(s["groups"].items()) + [("all", s["all"])]:
+        iv = g["interventions"]
+        mean_n = "-" if iv["mean_count"] is None else f"{iv['mean_count']:.2f}"
+        mean_t = "-" if iv["mean_time_s"] is None else f"{iv['mean_time_s']:.1f} s"
+        low = "-" if g["min_margin"] is None else f"{g['min_margin']:.3f}"
+        lines.append(f"| {name} | {iv['runs_with_intervention']} | {mean_n} | {mean_t} | {low} |")
+    reasons = s["all"]["reasons"]
+    lines += ["", "Failure, violation and error reasons (all runs):", ""]
+    lines += [f"- {reason}: {n}" for reason, n in reasons.items()] or ["- none"]
+    lines += ["", f"Wall time {s['wall_s']:.1f} s over all runs, of which {s['jsbsim_s']:.1f} s inside JSBSim's stepping.",
+              "", "Plots: " + ", ".join(f"[{p}](plots/{p}.png)" for p in PLOTS), ""]
+    return "\n".join(lines)
+
+
+def write_report(out_dir, csv=False, progress=print):
+    """Rebuild summary.json, summary.md and plots/*.png of the campaign in `out_dir` from
+    its store (and results.csv with csv=True). Returns the summary dict."""
+    out_dir = Path(out_dir)
+    with Store.open(out_dir / FILENAME) as store:
+        rows, campaign = store.rows(), store.campaign()
+        if csv:
+            progress(f"wrote {store.export_csv(out_dir / 'results.csv')}")
+    summary = summarize(rows, campaign)
+    _write_text(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
+    _write_text(out_dir / "summary.md", markdown(summary))
+    plots = out_dir / "plots"
+    plots.mkdir(exist_ok=True)
+    raw = _raw(campaign)
+    for name, plot in PLOTS.items():
+        plot(plots / f"{name}.png", rows, raw, out_dir)
+    progress(f"wrote {out_dir / 'summary.json'}, {out_dir / 'summary.md'} and {len(PLOTS)} plots in {plots}")
+    return summary
+
+
+def _write_text(path, text):
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
+# Plots ---------------------------------------------------------------------------------------
+
+def _figure(ncols=1, width_in=6.4):
+    from matplotlib.figure import Figure  # Agg canvas by default: no display, no pyplot state
+    fig = Figure(figsize=(width_in * ncols, 4.8), layout="constrained")
+    axes = fig.subplots(1, ncols)
+    return fig, axes
+
+
+def _touched(rows):
+    return [r for r in rows if r["td_x_ft"] is not None]
+
+
+def plot_dispersion(path, rows, raw, _out_dir):
+    """Touchdown points in the runway frame over the touchdown box (x along, y right)."""
+    t = raw["touchdown"]
+    fig, ax = _figure()
+    bx, by = t["half_length_ft"], t["half_width_ft"]
+    ax.fill([-bx, bx, bx, -bx], [-by, -by, by, by], color="tab:green", alpha=0.15, label="touchdown box")
+    touched = _touched(rows)
+    for landed, colour, label in ((1, "tab:green", "landed"), (0, "tab:red", "violation")):
+        pts = [(r["td_x_ft"], r["td_y_ft"]) for r in touched if (r["landed"] or 0) == landed]
+        if pts:
+            x, y = np.array(pts).T
+            ax.scatter(x, y, s=14, color=colour, label=f"{label} ({len(pts)})")
+    ax.set_xlabel("x along the runway from the threshold (ft)")
+    ax.set_ylabel("y right of the centreline (ft)")
+    ax.set_title(f"touchdown dispersion ({len(touched)} of {len(rows)} runs touched down)")
+    ax.invert_yaxis()  # y to the right, seen from above with x pointing right
+    ax.legend(loc="best", fontsize="small")
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=100)
+
+
+def plot_histograms(path, rows, raw, _out_dir):
+    """Sink rate and touchdown airspeed, with the limits."""
+    t = raw["touchdown"]
+    fig, (a1, a2) = _figure(2)
+    touched = _touched(rows)
+    sink = [r["td_sink_fps"] for r in touched]
+    speed = [r["td_speed_fps"] / FPS_PER_KT for r in touched]
+    for ax, values, limits, label in ((a1, sink, [t["max_sink_fps"]], "sink rate at touchdown (ft/s)"),
+                                      (a2, speed, [t["min_speed_kt"], t["max_speed_kt"]], "airspeed at touchdown (kt)")):
+        if values:
+            ax.hist(values, bins=min(30, max(5, len(values) // 3)), color="tab:blue", alpha=0.8)
+        for lim in limits:
+            ax.axvline(lim, color="tab:red", linestyle="--", label=f"limit {lim:g}")
+        ax.set_xlabel(label)
+        ax.set_ylabel("runs")
+        ax.legend(fontsize="small")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{len(touched)} touchdowns")
+    fig.savefig(path, dpi=100)
+
+
+def plot_success_margin(path, rows, raw, _out_dir):
+    """Each run's outcome (landed 1, not 0) against its initial envelope margin, with the
+    success rate in margin bins."""
+    fig, ax = _figure()
+    pts = [(r["margin0"], r["landed"] or 0) for r in rows if r["margin0"] is not None and math.isfinite(r["margin0"])]
+    if pts:
+        m, ok = np.array(pts, dtype=float).T
+        jitter = np.random.default_rng(0).uniform(-0.03, 0.03, len(ok))
+        ax.scatter(m, ok + jitter, s=10, color=np.where(ok > 0, "tab:green", "tab:red"), alpha=0.6, label="runs")
+        edges = np.linspace(m.min(), m.max(), min(10, max(2, len(m) // 5)) + 1)
+        idx = np.clip(np.searchsorted(edges, m, side="right") - 1, 0, len(edges) - 2)
+        centres, rates = [], []
+        for b in range(len(edges) - 1):
+            sel = idx == b
+            if sel.any():
+                centres.append(0.5 * (edges[b] + edges[b + 1]))
+                rates.append(ok[sel].mean())
+        ax.plot(centres, rates, "o-", color="black", label="success rate per bin")
+    ax.axvline(0.0, color="gray", linestyle=":", label="envelope boundary")
+    ax.axvline(raw["initial"]["margin"], color="tab:purple", linestyle="--", label="initial margin")
+    ax.set_xlabel("initial envelope margin (dimensionless, positive inside)")
+    ax.set_ylabel("landed")
+    ax.set_ylim(-0.1, 1.1)
+    ax.legend(fontsize="small")
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=100)
+
+
+def read_track(mcap_path):
+    """(t, h, x, y) arrays (s, ft) of a run's /state channel in its MCAP log."""
+    from mcap.reader import make_reader
+    t, h, x, y = [], [], [], []
+    with open(mcap_path, "rb") as f:
+        for _schema, _channel, message in make_reader(f).iter_messages(topics=["/state"]):
+            m = json.loads(message.data)
+            t.append(m["t"]), h.append(m["h_ft"]), x.append(m["x_ft"]), y.append(m["y_ft"])
+    return np.array(t), np.array(h), np.array(x), np.array(y)
+
+
+def _slow_slice(envelope, h_ft, psi_rad, x_ft, y_ft):
+    """The slow envelope's margin (positive inside) on the (x, y) mesh at one h and psi."""
+    X, Y = np.meshgrid(x_ft, y_ft)
+    states = np.zeros((X.size, 6))
+    states[:, 0], states[:, 1], states[:, 2], states[:, 5] = h_ft, X.ravel(), Y.ravel(), psi_rad
+    g = envelope.grid_state(states)[:, [0, 1, 2, 5]]
+    sign = 1.0 if envelope.slow.metadata["set"] == "V >= 0" else -1.0
+    return X, Y, (sign * envelope.slow.value(g)).reshape(X.shape)
+
+
+def _profile_slice(envelope, x_ft, h_ft):
+    """The slow envelope's margin on the (x, h) mesh at y = 0, psi = 0."""
+    X, H = np.meshgrid(x_ft, h_ft)
+    states = np.zeros((X.size, 6))
+    states[:, 0], states[:, 1] = H.ravel(), X.ravel()
+    g = envelope.grid_state(states)[:, [0, 1, 2, 5]]
+    sign = 1.0 if envelope.slow.metadata["set"] == "V >= 0" else -1.0
+    return X, H, (sign * envelope.slow.value(g)).reshape(X.shape)
+
+
+def envelope_profile_strips(envelope, domain, n=121):
+    """The boundary of the slow envelope's (x, h) slice at y = 0, psi = 0 as line strips
+    of (h, x, y) points (ft), for the rerun recording; `domain` is [flight_domain] in
+    file units."""
+    import contourpy
+    xs = np.linspace(domain["min_x_ft"], domain["max_x_ft"], n)
+    hs = np.linspace(0.0, domain["max_altitude_ft"], n)
+    X, H, M = _profile_slice(envelope, xs, hs)
+    lines = contourpy.contour_generator(X, H, np.where(np.isfinite(M), M, -1.0)).lines(0.0)
+    return [np.column_stack([line[:, 1], line[:, 0], np.zeros(len(line))]) for line in lines if len(line) > 1] or None
+
+
+def plot_trajectories(path, rows, raw, out_dir):
+    """Ground tracks over the slow envelope's (x, y) slice at the median start height and
+    psi = 0, and height profiles over its (x, h) slice at y = 0, psi = 0; green where the
+    run landed, red where not. Only runs with an MCAP log are drawn."""
+    from testbed import envelope as envelope_mod
+    d = raw["flight_domain"]
+    fig, (a1, a2) = _figure(2)
+    env_path = out_dir / "envelope.npz"
+    h_slice = float(np.median([r["h0_ft"] for r in rows])) if rows else 0.5 * d["max_altitude_ft"]
+    if env_path.is_file():
+        env = envelope_mod.load(env_path)
+        xs = np.linspace(d["min_x_ft"], d["max_x_ft"], 161)
+        ys = np.linspace(-d["max_abs_y_ft"], d["max_abs_y_ft"], 121)
+        hs = np.linspace(0.0, d["max_altitude_ft"], 121)
+        for ax, (A, B, M) in ((a1, _slow_slice(env, h_slice, 0.0, xs, ys)), (a2, _profile_slice(env, xs, hs))):
+            M = np.where(np.isfinite(M), M, -1.0)
+            if M.max() > 0:
+                ax.contourf(A, B, M, levels=[0.0, np.inf], colors=["tab:purple"], alpha=0.15)
+                ax.contour(A, B, M, levels=[0.0], colors=["tab:purple"], linewidths=1.0)
+    drawn = 0
+    for r in rows[:MAX_TRACKS]:
+        mcap = out_dir / "runs" / f"run-{r['run_index']}.mcap"
+        if not mcap.is_file():
+            continue
+        _t, h, x, y = read_track(mcap)
+        colour = "tab:green" if r["landed"] else "tab:red"
+        a1.plot(x, y, color=colour, linewidth=0.7, alpha=0.7)
+        a2.plot(x, h, color=colour, linewidth=0.7, alpha=0.7)
+        drawn += 1
+    t = raw["touchdown"]
+    a1.fill([-t["half_length_ft"], t["half_length_ft"], t["half_length_ft"], -t["half_length_ft"]],
+            [-t["half_width_ft"], -t["half_width_ft"], t["half_width_ft"], t["half_width_ft"]], color="black")
+    a1.set_xlabel("x (ft)"), a1.set_ylabel("y right (ft)"), a1.invert_yaxis()
+    a1.set_title(f"ground tracks; envelope (purple) at h = {h_slice:.0f} ft, heading 0", fontsize="medium")
+    a2.set_xlabel("x (ft)"), a2.set_ylabel("h (ft)")
+    a2.set_title("height profiles; envelope (purple) at y = 0, heading 0", fontsize="medium")
+    for ax in (a1, a2):
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{drawn} trajectories (slices of the slow envelope (h, x, y, psi))")
+    fig.savefig(path, dpi=100)
+
+
+PLOTS = {"dispersion": plot_dispersion, "touchdown_histograms": plot_histograms,
+         "success_vs_margin": plot_success_margin, "trajectories": plot_trajectories}
+
+
+def cli(args):
+    """`glideback report DIR [--csv]`: rebuild the report, print summary.md."""
+    write_report(args.dir, csv=args.csv, progress=lambda line: print(line, file=sys.stderr))
+    print((Path(args.dir) / "summary.md").read_text(encoding="utf-8"))
+    return 0

@@ -1,0 +1,261 @@
+"""The least-restrictive safety controller over an envelope (testbed.envelope).
+
+The nominal guidance flies while the state's margin (Envelope.margin: dimensionless,
+positive inside) is above `margin`; once it is not, the controller takes over with the
+envelope's optimal alpha and bank, and hands back only when the margin exceeds
+`margin + hysteresis`, so a margin hovering at the threshold does not toggle it. Off the
+value functions' grids the value is unknown: the margin is NaN and the controller takes
+over (its command is computed at the state clamped onto the grids). Each intervention is
+recorded as (t_start_s, t_end_s), t_end_s None while it lasts.
+
+How the command is formed (angles in rad; "optimal" maximises the rate of the margin,
+i.e. the control side of the HJ game, on either sign convention: reach-avoid envelopes
+are {V <= 0} with the control minimising V, the paper's {V >= 0} with it maximising):
+
+- source "6d": alpha and bank maximise d(margin)/dt of the 6D value at the state, with the
+  exact aero model (L, D at the state's h, V) over the candidate alphas (the table
+  breakpoints: exact for the tabulated model) and the closed-form bank of
+  testbed.rlv_systems; only the V, gamma, psi costates enter, none stretched.
+- source "decomposition", with m_f the fast margin at (h, V, gamma), m_s the slow margin
+  at (h, x, y, psi) (the margin is min(m_f, m_s)):
+  * where the fast margin binds (m_f <= m_s), the fast problem's exact optimum: its
+    optimal alpha (FastRLV.optimal_control, exact aero at the state: the fast problem owns
+    the energy and the flare) and its optimal |mu| (mu_max where it wants less vertical
+    lift, else wings level), on the side of the slow problem's optimal turn (the sign of
+    the psi costate; with a zero psi costate, the side that turns towards psi = 0); except
+    that where it wants the wings level, the bank is 0.
+  * where the slow margin binds, the slow problem's optimal pseudo-control (V*, gamma*,
+    psi_dot*) (SlowRLV.optimal_control on the slow value's gradient), flown as a cascade:
+    the bank is the coordinated turn psi_dot* asks for, atan(|psi_dot*| V / g) (at most
+    mu_max), on its side; alpha gives the lift that brings gamma to gamma* at
+    GAMMA_GAIN_PER_S, (V k (gamma* - gamma) + g cos(gamma)) / cos(mu), through the C_L
+    table, clipped to the control box. The fast problem's margin is the larger one there,
+    so it has room to spare for the slow plan.
+  Hence where the fast margin binds the command is the fast problem's exact optimum; where
+  the slow margin binds it follows the slow problem's plan.
+
+`worst_wind` is the wind of the envelope's bound at the state's h (problem.wind_box:
+mean +/- wind_bound_sigmas sigma, linear in altitude) that most reduces the margin: the
+corner of the box against the slow (or 6D) value's x and y costates.
+
+Speed: the systems and every array are built once in the constructor; a decision is one
+call of a compiled function (stretch maps, value and gradient lookups, both optimal
+controls and the combination), with no numpy allocation on the Python side.
+"""
+
+import math
+
+import numba as nb
+import numpy as np
+
+from testbed.envelope import pseudo_controls
+from testbed.pointmass import alpha_for_lift, lift_drag_gravity
+from testbed.queries import flare_margin, lookup, lookup_args, slow_plan, slow_value, stretch
+from testbed.rlv_systems import FastRLV, SlowRLV, _bank_best, _fast_optimal_control, _slow_optimal_control, candidate_alphas
+from testbed.stretch import to_physical
+from testbed.winds import wind_bound
+
+SOURCES = ("decomposition", "6d")
+GAMMA_GAIN_PER_S = 1.0  # how fast the controller brings gamma to the slow problem's gamma*
+
+
+def _mode(vf):
+    """The system control mode that solved vf: "max" for a {V >= 0} set, else "min"."""
+    return "max" if vf.metadata["set"] == "V >= 0" else "min"
+
+
+@nb.njit(cache=True)
+def _toward_runway_heading(psi):
+    """+1 or -1: the turn side that brings psi (rad) towards 0 the short way."""
+    wrapped = psi - 2.0 * math.pi * math.floor((psi + math.pi) / (2.0 * math.pi))
+    return -1.0 if wrapped > 0.0 else 1.0
+
+
+@nb.njit(cache=True)
+def _decomposition(state, fast_vf, slow_vf, fast_params, slow_params, pm, maps, signs, slow_read, work):
+    """(alpha rad, bank rad, margin, fast margin, slow margin) of the combination rule of the
+    module docstring. maps = [s_h, s_x, s_y, s_gamma, c_gamma, fast s_h] (testbed.stretch); signs =
+    [fast, slow] (+1 where the set is V >= 0); slow_read = (by height?, levels_ft, wind
+    altitude_ft, wind bounds, max sink ft/s) for testbed.queries (reach-avoid); work:
+    float64 scratch of at least 27."""
+    xf, gf, xs, gs, uf, us = work[0:3], work[3:6], work[6:10], work[10:14], work[14:16], work[16:19]
+    h = stretch(state[0], maps[0], 0.0)
+    xf[0], xf[1], xf[2] = stretch(state[0], maps[5], 0.0), state[3], stretch(state[4], maps[3], maps[4])
+    vf, on_fast = lookup(fast_vf, xf, gf)
+    if slow_read[0]:
+        vs, on_slow = slow_value(state, slow_vf, slow_read[1], maps[:3], slow_read[2], slow_read[3], xs, gs, work[19:27])
+    else:
+        xs[0], xs[1], xs[2], xs[3] = h, stretch(state[1], maps[1], 0.0), stretch(state[2], maps[2], 0.0), state[5]
+        vs, on_slow = lookup(slow_vf, xs, gs)
+    m_f, m_s = signs[0] * vf, signs[1] * vs
+    alpha_lo, alpha_hi = fast_params[4][0], fast_params[4][fast_params[4].shape[0] - 1]
+    if slow_read[0]:  # reach-avoid: the flare limit caps the fast margin
+        m_flare = flare_margin(state, pm, alpha_hi, slow_read[4])
+        if m_flare < m_f:
+            m_f = m_flare
+            if m_flare <= m_s:  # the flare binds: the hardest wings-level pull-up
+                return alpha_hi, 0.0, (min(m_f, m_s) if on_fast and on_slow else np.nan), m_f, m_s
+    margin = min(m_f, m_s) if on_fast and on_slow else np.nan
+    _fast_optimal_control(xf, gf, fast_params, uf)
+    if slow_read[0]:  # the plan the height march makes, read at the state (testbed.queries)
+        us[1], us[2], _best = slow_plan(state, slow_vf, slow_read[1], maps[:3], slow_read[2], slow_read[3],
+                                        slow_params[1], slow_params[2], slow_params[3], slow_params[4], work[19:27])
+        turn_known = us[2] != 0.0
+    else:
+        _slow_optimal_control(xs, gs, slow_params, us)
+        turn_known = gs[3] != 0.0
+    alpha, mu_max = uf[0], fast_params[0][8]
+    side = math.copysign(1.0, us[2]) if turn_known else _toward_runway_heading(state[5])
+    if m_f <= m_s:  # the fast margin binds: its exact optimum
+        return alpha, (side * mu_max if uf[1] != 0.0 else 0.0), margin, m_f, m_s
+    # the slow margin binds: fly its optimal pseudo-control, the flight path gamma* and
+    # the turn psi_dot*, with the lift that brings gamma to gamma* at GAMMA_GAIN_PER_S
+    h, v, gamma = max(state[0], 0.0), state[3], state[4]
+    g = lift_drag_gravity(pm, h, v, alpha)[2]
+    mu = min(math.atan(abs(us[2]) * v / g), mu_max) if turn_known else 0.0
+    lift = (v * GAMMA_GAIN_PER_S * (us[1] - gamma) + g * math.cos(gamma)) / math.cos(mu)
+    return alpha_for_lift(pm, h, v, lift, alpha_lo, alpha_hi), side * mu, margin, m_f, m_s
+
+
+@nb.njit(cache=True)
+def _sixd(state, vf, pm, alphas, maps, consts, work):
+    """(alpha rad, bank rad, margin) maximising d(margin)/dt of the 6D value at the state.
+    consts = [sign (+1 where the set is V >= 0), mu_max, cos, sin, tan of mu_max]."""
+    x, p = work[0:6], work[6:12]
+    x[0], x[1], x[2] = stretch(state[0], maps[0], 0.0), stretch(state[1], maps[1], 0.0), stretch(state[2], maps[2], 0.0)
+    x[3], x[4], x[5] = state[3], state[4], state[5]
+    value, on_grid = lookup(vf, x, p)
+    sign = consts[0]
+    v, cg = x[3], math.cos(x[4])
+    a, b = sign * p[4] / v, sign * p[5] / (v * cg)
+    up, mu_up = _bank_best(a, b, consts[2], consts[3], consts[4])         # lift >= 0
+    down, mu_down = _bank_best(-a, -b, consts[2], consts[3], consts[4])   # lift < 0
+    best, alpha, bank = -1e300, alphas[0], 0.0
+    for k in range(alphas.shape[0]):
+        lift, drag, _g = lift_drag_gravity(pm, max(state[0], 0.0), v, alphas[k])
+        score = -sign * p[3] * drag + (lift * up if lift >= 0.0 else -lift * down)
+        if score > best:
+            best, alpha, bank = score, alphas[k], (mu_up if lift >= 0.0 else mu_down)
+    return alpha, bank, (sign * value if on_grid else np.nan)
+
+
+@nb.njit(cache=True)
+def _worst_wind(h, px, py, sign, altitude_ft, bounds):
+    """The corner of the wind box at height h (ft) that most reduces sign * V, for the x
+    and y costates px, py (any positive scaling)."""
+    wx_lo, wx_hi, wy_lo, wy_hi = wind_bound(altitude_ft, bounds, max(h, 0.0))
+    return (wx_lo if sign * px > 0.0 else wx_hi), (wy_lo if sign * py > 0.0 else wy_hi)
+
+
+class Policy:
+    """The envelope's optimal command and worst wind at any state, with everything built
+    once: the fast and slow systems (from `problem` and the envelope's grids and stretch
+    maps) or the 6D model, and the value functions as compiled-lookup arrays."""
+
+    def __init__(self, envelope, problem, source="decomposition"):
+        if source not in SOURCES:
+            raise ValueError(f"source is {source!r}, expected one of {SOURCES}")
+        if source == "6d" and envelope.sixd is None:
+            raise ValueError("source '6d' needs an envelope with a 6D value function (envelope spec sixd_grid)")
+        self.source = source
+        d = problem.domain
+        pm = problem.point_mass()
+        stretch = envelope.meta.get("stretch", {})
+        (s_h, _), (s_x, _), (s_y, _) = (tuple(stretch.get(k, (0.0, 0.0))) for k in ("h", "x", "y"))
+        s_g, c_g = tuple(stretch.get("gamma", (0.0, 0.0)))
+        s_fh = tuple(stretch.get("fast_h", (s_h, 0.0)))[0]
+        self._pm = pm
+        self._maps = np.array([s_h, s_x, s_y, s_g, c_g, s_fh])
+        self._wind = problem.wind.bound_table(problem.wind_bound_sigmas)
+        self._work = np.zeros(32)
+        if source == "6d":
+            self._vf = lookup_args(envelope.sixd)
+            sign = 1.0 if _mode(envelope.sixd) == "max" else -1.0
+            mu = d.max_bank_rad
+            self._consts = np.array([sign, mu, math.cos(mu), math.sin(mu), math.tan(mu)])
+            self._alphas = candidate_alphas(pm.alpha_bp_deg, d.min_alpha_rad, d.max_alpha_rad)
+            return
+        fast, slow = envelope.fast, envelope.slow
+        self._signs = np.array([1.0 if _mode(vf) == "max" else -1.0 for vf in (fast, slow)])
+        # paper_grid=0: the controller optimises over the exact breakpoint alphas whatever
+        # control grid the envelope was solved with.
+        self._fast = FastRLV(pm, fast.grid, (d.min_alpha_rad, d.max_alpha_rad), d.max_bank_rad,
+                             control_mode=_mode(fast), stretch_h_ft=s_fh, stretch_gamma_rad=(s_g, c_g))
+        h_nodes = slow.grid.coordinate_vectors[0]
+        combos = pseudo_controls(problem, fast, h_nodes, envelope.formulation == "reach-avoid")
+        self._slow = SlowRLV(slow.grid, combos, problem.wind_box(to_physical(h_nodes, s_h)),
+                             control_mode=_mode(slow), stretch_ft=(s_h, s_x, s_y))
+        self._fast_vf, self._slow_vf = lookup_args(fast), lookup_args(slow)
+        if "marched_in" in slow.metadata:  # reach-avoid: read along the flight path (testbed.queries)
+            table = envelope.meta["wind_bound_table"]
+            self._slow_read = (True, to_physical(h_nodes, s_h), np.array(table["altitude_ft"], float),
+                               np.array(table["bounds"], float), problem.touchdown.max_sink_fps)
+        else:
+            self._slow_read = (False, np.zeros(1), np.zeros(1), np.zeros((4, 1)), 0.0)
+
+    def evaluate(self, state6):
+        """(alpha rad, bank rad, margin) at one state (h, x, y, V, gamma, psi); margin NaN off the grids."""
+        if self.source == "6d":
+            return _sixd(state6, self._vf, self._pm, self._alphas, self._maps, self._consts, self._work)
+        return _decomposition(state6, self._fast_vf, self._slow_vf, self._fast.params, self._slow.params, self._pm,
+                              self._maps, self._signs, self._slow_read, self._work)[:3]
+
+    def parts(self, state6):
+        """Decomposition only: (alpha, bank, margin, fast margin, slow margin)."""
+        return _decomposition(state6, self._fast_vf, self._slow_vf, self._fast.params, self._slow.params, self._pm,
+                              self._maps, self._signs, self._slow_read, self._work)
+
+    def worst_wind(self, state6):
+        """(W_x, W_y) ft/s: the wind of the bound at the state's h that most reduces the
+        margin, from the slow (decomposition) or 6D value's gradient."""
+        self.evaluate(state6)  # leaves the clamped grid state and its gradient in the work buffer
+        if self.source == "6d":
+            p, sign = self._work[6:12], self._consts[0]
+        else:
+            p, sign = self._work[10:14], self._signs[1]
+        return _worst_wind(float(state6[0]), p[1], p[2], sign, *self._wind)
+
+
+def optimal_command(envelope, problem, state6, source="decomposition"):
+    """(alpha rad, bank rad): the envelope's optimal command at state6 (module docstring).
+    Builds the systems on every call; a SafetyController (or a Policy) builds them once."""
+    alpha, bank, _margin = Policy(envelope, problem, source).evaluate(np.asarray(state6, dtype=np.float64))
+    return alpha, bank
+
+
+class SafetyController:
+    """Least-restrictive safety filter over an Envelope: passes the nominal (alpha, bank)
+    while the margin is above `margin`, commands the envelope's optimal ones from when it
+    is not until it exceeds `margin + hysteresis` (dimensionless margins)."""
+
+    def __init__(self, envelope, problem, margin, hysteresis, source="decomposition"):
+        if not (math.isfinite(margin) and hysteresis >= 0.0 and math.isfinite(hysteresis)):
+            raise ValueError(f"margin ({margin}) must be finite and hysteresis ({hysteresis}) finite and >= 0")
+        self.margin, self.hysteresis = float(margin), float(hysteresis)
+        self.policy = Policy(envelope, problem, source)
+        self.interventions = []
+        self.intervening = False
+        self._state = np.empty(6)
+
+    def decide(self, t_s, state6, nominal_alpha_rad, nominal_bank_rad):
+        """-> (alpha_cmd_rad, bank_cmd_rad, intervening, margin) at time t_s for the state
+        (h, x, y, V, gamma, psi) in ft, ft/s, rad; margin NaN off the grids."""
+        s = self._state
+        s[0], s[1], s[2], s[3], s[4], s[5] = state6
+        alpha, bank, margin = self.policy.evaluate(s)
+        if self.intervening:
+            if margin > self.margin + self.hysteresis:
+                self.intervening = False
+                self.interventions[-1] = (self.interventions[-1][0], t_s)
+        elif not margin > self.margin:  # also NaN: unknown value, not trusted
+            self.intervening = True
+            self.interventions.append((t_s, None))
+        if self.intervening:
+            return alpha, bank, True, margin
+        return nominal_alpha_rad, nominal_bank_rad, False, margin
+
+    def worst_wind(self, state6):
+        """(W_x, W_y) ft/s inside the envelope's wind bound at h, minimising the margin."""
+        s = self._state
+        s[0], s[1], s[2], s[3], s[4], s[5] = state6
+        return self.policy.worst_wind(s)

@@ -1,0 +1,46 @@
+"""Shared fixtures: one coarse reach-avoid envelope per test session, over a low
+final-approach domain, so that every test that needs an envelope pays for it once."""
+
+import pytest
+
+from testbed import envelope, scenario
+
+COARSE_SCENARIO = """\
+name = "coarse"
+[flight_domain]
+max_altitude_ft = 2500.0
+min_x_ft = -12000.0
+max_x_ft = 3000.0
+max_abs_y_ft = 5000.0
+[envelope]
+fast_grid = [19, 19, 19]
+slow_grid = [13, 33, 25, 48]
+position_stretch_ft = 200.0
+[initial]
+min_altitude_ft = 800.0
+max_altitude_ft = 1800.0
+min_x_ft = -10000.0
+max_x_ft = -4000.0
+min_y_ft = -300.0
+max_y_ft = 300.0
+min_speed_kt = 190.0
+max_speed_kt = 230.0
+min_gamma_deg = -12.0
+max_gamma_deg = -6.0
+min_heading_deg = -5.0
+max_heading_deg = 5.0
+[campaign]
+runs = 4
+"""
+
+
+@pytest.fixture(scope="session")
+def coarse(tmp_path_factory):
+    """(scenario path, Scenario, Problem, Envelope, envelope file) of the coarse scenario."""
+    folder = tmp_path_factory.mktemp("coarse")
+    path = folder / "coarse.toml"
+    path.write_text(COARSE_SCENARIO)
+    scn = scenario.load(path)
+    problem = envelope.Problem.from_scenario(scn)
+    env, env_path, _loaded = envelope.compute_or_load(problem, folder / "cache", progress=lambda _m: None)
+    return path, scn, problem, env, env_path

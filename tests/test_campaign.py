@@ -1,0 +1,215 @@
+"""Campaigns fly real JSBSim runs through fly_run: serial, two worker processes and a Dask
+LocalCluster give the same rows; an interrupted campaign (stopped part way, or Ctrl-C)
+resumes to exactly one row per run, identical to an uninterrupted one; bad scenarios
+and folders are refused before anything is written.
+
+The scenario is small on purpose: a coarse envelope over a low domain and short
+straight-in approaches from the box, controller off (this tests the machinery, not the
+envelope's verdicts)."""
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from testbed import scenario
+from testbed.campaign import run_campaign
+from testbed.cli import main
+from testbed.errors import InputError
+from testbed.flyrun import RUN_COLUMNS
+from testbed.store import COLUMNS, FILENAME, TIMING_COLUMNS, Store
+
+RUNS = 40
+SCENARIO = f"""name = "machinery"
+[flight_domain]
+max_altitude_ft = 2000.0
+min_x_ft = -8000.0
+max_x_ft = 3000.0
+max_abs_y_ft = 3000.0
+[envelope]
+fast_grid = [11, 11, 11]
+slow_grid = [9, 11, 9, 9]
+scheme = "first_order"
+[initial]
+distribution = "box"
+min_altitude_ft = 600.0
+max_altitude_ft = 900.0
+min_x_ft = -4000.0
+max_x_ft = -3000.0
+min_y_ft = -100.0
+max_y_ft = 100.0
+min_speed_kt = 190.0
+max_speed_kt = 210.0
+min_gamma_deg = -12.0
+max_gamma_deg = -8.0
+min_heading_deg = -3.0
+max_heading_deg = 3.0
+[guidance]
+nominal = "approach"
+[controller]
+enabled = false
+[campaign]
+runs = {RUNS}
+seed = 5
+[logging]
+mcap = true
+rerun = true
+every_steps = 3
+"""
+QUIET = dict(progress=lambda _line: None)
+
+
+def _flight_rows(out_dir):
+    """The rows without the wall-time columns, in run-index order."""
+    with Store.open(out_dir / FILENAME) as store:
+        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in store.rows()]
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    """The scenario file, its envelope cache, and the rows of a serial campaign."""
+    root = tmp_path_factory.mktemp("campaign")
+    path = root / "machinery.toml"
+    path.write_text(SCENARIO)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("GLIDEBACK_CACHE", str(root / "cache"))
+        result = run_campaign(path, root / "serial", workers=1, **QUIET)
+        yield path, root, _flight_rows(root / "serial"), result
+
+
+@pytest.fixture
+def cache(setup, monkeypatch):
+    monkeypatch.setenv("GLIDEBACK_CACHE", str(setup[1] / "cache"))
+
+
+def test_serial_campaign_stores_every_run_once_and_reports(setup):
+    _path, root, rows, result = setup
+    assert tuple(COLUMNS) == RUN_COLUMNS
+    assert (result.stored, result.total, result.flown, result.interrupted) == (RUNS, RUNS, RUNS, False)
+    assert [r["run_index"] for r in rows] == list(range(RUNS))
+    assert all(r["seed"] == 5 and r["outcome"] in ("landed", "touchdown_violation", "failure") for r in rows)
+    assert len({(r["h0_ft"], r["x0_ft"]) for r in rows}) == RUNS  # every run its own draw
+    out = root / "serial"
+    assert sorted(p.name for p in (out / "runs").iterdir()) == sorted(f"run-{k}.mcap" for k in range(RUNS))
+    assert (out / "campaign.rrd").stat().st_size > 0 and (out / "envelope.npz").is_file()
+    assert (out / "results.csv").read_text().count("\n") == RUNS + 1
+    summary = (out / "summary.json").read_text()
+    assert f'"runs": {RUNS}' in summary and (out / "plots" / "trajectories.png").is_file()
+    with Store.open(out / FILENAME) as store:
+        assert store.campaign()["scenario_text"] == SCENARIO
+
+
+def test_two_processes_and_dask_give_the_serial_rows(setup, cache):
+    path, root, rows, _ = setup
+    run_campaign(path, root / "pool", workers=2, report=False, **QUIET)
+    assert _flight_rows(root / "pool") == rows
+    from distributed import LocalCluster
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        run_campaign(path, root / "dask", scheduler=cluster.scheduler_address, report=False, **QUIET)
+    assert _flight_rows(root / "dask") == rows
+    assert len(list((root / "dask" / "runs").glob("run-*.mcap"))) == RUNS
+
+
+def test_stopped_part_way_then_resumed(setup, cache):
+    path, root, rows, _ = setup
+    out = root / "resumed"
+    first = run_campaign(path, out, workers=1, max_runs=7, report=False, **QUIET)
+    assert first.interrupted and first.stored == 7
+    assert _flight_rows(out) == rows[:7]
+    with pytest.raises(InputError, match="add --resume"):
+        run_campaign(path, out, workers=1, **QUIET)
+    second = run_campaign(path, out, workers=2, resume=True, report=False, **QUIET)
+    assert (second.flown, second.stored, second.interrupted) == (RUNS - 7, RUNS, False)
+    assert _flight_rows(out) == rows
+    again = run_campaign(path, out, resume=True, report=False, **QUIET)  # nothing missing: nothing flown
+    assert again.flown == 0 and _flight_rows(out) == rows
+
+
+def test_ctrl_c_keeps_finished_runs_and_resume_flies_the_rest(setup, cache):
+    path, root, rows, _ = setup
+    out = root / "ctrl-c"
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "testbed.cli", "campaign", str(path), "--out", str(out),
+                             "--workers", "2"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    stored, deadline = 0, time.monotonic() + 120
+    while stored < 2 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+        try:
+            stored = sqlite3.connect(out / FILENAME).execute("SELECT count(*) FROM runs").fetchone()[0]
+        except sqlite3.OperationalError:  # not created yet
+            pass
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "--resume" in err
+    kept = _flight_rows(out)
+    assert 2 <= len(kept) < RUNS
+    assert kept == [rows[r["run_index"]] for r in kept]  # finished rows are whole and right
+    assert (out / "campaign.interrupted.rrd").is_file()
+    result = run_campaign(path, out, workers=1, resume=True, report=False, **QUIET)
+    assert result.flown == RUNS - len(kept)
+    assert _flight_rows(out) == rows
+    assert (out / "campaign-resume-1.rrd").is_file()
+
+
+BAD = {
+    "unknown key": ("[campaign]\nruns = 3\ncolour = 'red'\n", "[campaign] colour", "unknown key"),
+    "wrong type": ("[campaign]\nruns = 'many'\n", "[campaign] runs", "expected an integer"),
+    "negative run count": ("[campaign]\nruns = -4\n", "[campaign] runs", "expected a value in [1, "),
+    "missing wind file": ("[wind]\nprofile = 'no-such-winds.csv'\n", "[wind] profile", "not found"),
+    "grid too small": ("[envelope]\nfast_grid = [4, 11, 11]\n", "[envelope] fast_grid", "outside [8, 201]"),
+    "unit-less key": ("[flight_domain]\nmax_altitude = 3000.0\n", "[flight_domain] max_altitude", "no unit"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_scenario_is_refused_before_anything_is_written(tmp_path, case, capsys):
+    text, key, expected = BAD[case]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    with pytest.raises(InputError) as info:
+        run_campaign(path, out, workers=1, **QUIET)
+    message = str(info.value)
+    assert str(path) in message and key in message and expected in message
+    assert not out.exists()
+    assert main(["campaign", str(path), "--out", str(out)]) == 2
+    assert key in capsys.readouterr().err and not out.exists()
+
+
+def test_run_setup_errors_leave_no_output_folder(setup, tmp_path, cache):
+    path = tmp_path / "sixd.toml"
+    path.write_text(SCENARIO.replace("enabled = false", "enabled = true\nsource = \"6d\""))
+    with pytest.raises(InputError, match=r"\[controller\] source"):
+        run_campaign(path, tmp_path / "out", workers=1, **QUIET)
+    assert not (tmp_path / "out").exists()
+    # Found only by trying to draw a start: the campaign stops and leaves no folder behind.
+    path.write_text(SCENARIO.replace('distribution = "box"', 'distribution = "inside"\nmargin = 0.9\nmax_draws = 100'))
+    for workers in (1, 2):
+        with pytest.raises(InputError, match=r"\[initial\] max_draws"):
+            run_campaign(path, tmp_path / "out", workers=workers, **QUIET)
+        assert not (tmp_path / "out").exists()
+
+
+def test_folders_that_cannot_take_the_campaign(setup, tmp_path):
+    path, root, _, _ = setup
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match="holds no campaign"):
+        run_campaign(path, tmp_path / "busy", resume=True, **QUIET)
+    other = tmp_path / "other.toml"
+    other.write_text(SCENARIO.replace("seed = 5", "seed = 6"))
+    with pytest.raises(InputError, match="another scenario"):
+        run_campaign(other, root / "serial", resume=True, **QUIET)
+    assert sorted(Path(tmp_path / "busy").iterdir()) == [tmp_path / "busy" / "notes.txt"]
+
+
+@pytest.mark.parametrize("name", ["quickstart", "paper", "careless-pilot", "careless-pilot-off", "gusty"])
+def test_shipped_scenarios_load(name):
+    s = scenario.load(Path(__file__).resolve().parent.parent / "scenarios" / f"{name}.toml")
+    assert s.name == name and s.raw["campaign"]["runs"] >= 24

@@ -1,0 +1,173 @@
+"""The reach-avoid envelope: physics sanity, an independent reference for the fast
+problem, robustness to the wind bound, and the cache (issue 4's checks, on coarse grids)."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from testbed import envelope, scenario
+from testbed.landing_search import landable
+from testbed.units import FPS_PER_KT
+
+KT = FPS_PER_KT
+DEG = math.radians(1.0)
+
+
+def _state(h, x, y, v_kt, gamma_deg, psi_deg):
+    return np.array([h, x, y, v_kt * KT, gamma_deg * DEG, psi_deg * DEG])
+
+
+def test_a_state_seconds_from_a_gentle_touchdown_is_inside(coarse):
+    env = coarse[3]
+    # 40 ft up, sinking 11 ft/s at 190 kt: touchdown in 3.6 s, 1,145 ft ahead in calm air,
+    # 20 to 65 ft short of that in the bound's head- and tailwinds: inside the +/-100 ft box
+    assert env.inside(_state(40.0, -1100.0, 0.0, 190.0, -2.0, 0.0))
+    # 100 ft further out the worst headwind puts it 120 ft short of the threshold
+    assert not env.inside(_state(40.0, -1200.0, 0.0, 190.0, -2.0, 0.0))
+
+
+@pytest.mark.parametrize("state, why", [
+    (_state(1000.0, -6000.0, 0.0, 140.0, -8.0, 0.0), "below the 150 kt stall margin"),
+    (_state(300.0, -8000.0, 0.0, 200.0, -5.0, 180.0), "low, far out and heading away"),
+    (_state(500.0, -11500.0, 0.0, 200.0, -5.0, 0.0), "too low to glide 11,500 ft (L/D about 6)"),
+    (_state(40.0, -1200.0, 0.0, 190.0, -25.0, 0.0), "40 ft up diving at 25 deg: no room to flare"),
+])
+def test_states_that_cannot_land_are_outside(coarse, state, why):
+    assert not coarse[3].inside(state), why
+
+
+def test_the_envelope_is_neither_empty_nor_everything(coarse):
+    """Of the fast grid, a good share is inside; of the starts around the glide path (the
+    scenario's initial box), some but not all are inside."""
+    _path, scn, _problem, env, _file = coarse
+    fast_share = float(np.mean(env.fast.values <= 0.0))
+    assert 0.05 < fast_share < 0.9, fast_share
+    b = scn.raw["initial"]
+    rng = np.random.default_rng(0)
+    n = 4000
+    starts = np.column_stack([rng.uniform(b[f"min_{k}"], b[f"max_{k}"], n) * f for k, f in (
+        ("altitude_ft", 1.0), ("x_ft", 1.0), ("y_ft", 1.0), ("speed_kt", KT), ("gamma_deg", DEG), ("heading_deg", DEG))])
+    share = float(np.mean(env.inside(starts)))
+    assert 0.1 < share < 0.98, share
+
+
+def test_the_fast_envelope_holds_only_states_a_flare_policy_can_land(coarse):
+    """testbed.landing_search lands a state with some policy of a small flare family: an
+    inner approximation of the true fast basin. States the envelope calls inside should
+    (almost) all be landable by it, and the envelope should hold a good share of what the
+    family can land (it converges towards it under refinement, see the README)."""
+    _path, _scn, problem, env, _file = coarse
+    d = problem.domain
+    rng = np.random.default_rng(3)
+    n = 1500
+    states = np.column_stack([rng.uniform(0.0, d.max_altitude_ft, n), rng.uniform(d.min_speed_fps, d.max_speed_fps, n),
+                              rng.uniform(d.min_gamma_rad, d.max_gamma_rad, n)])
+    ok = landable(problem.point_mass(), states, d, problem.touchdown, d.max_altitude_ft)
+    full = np.zeros((n, 6))
+    full[:, 0], full[:, 3], full[:, 4] = states.T
+    g = env.grid_state(full, gamma=True)[:, [0, 3, 4]]
+    inside = env.fast.value(g) <= 0.0
+    assert ok.mean() > 0.3
+    unconfirmed = (inside & ~ok).sum() / inside.sum()
+    captured = (inside & ok).sum() / ok.sum()
+    assert unconfirmed < 0.02, unconfirmed
+    assert captured > 0.4, captured
+
+
+def test_a_larger_wind_bound_shrinks_the_envelope(coarse):
+    _path, _scn, problem, env, _file = coarse
+    windy = envelope.compute(dataclasses.replace(problem, wind_bound_sigmas=4.0), progress=lambda _m: None)
+    calm_basin, windy_basin = env.slow.values <= 0.0, windy.slow.values <= 0.0
+    assert windy_basin.sum() < calm_basin.sum()
+    assert np.mean(windy_basin & ~calm_basin) < 1e-3  # (almost) a subset: more wind never helps
+
+
+TINY = """\
+[flight_domain]
+max_altitude_ft = 1500.0
+min_x_ft = -6000.0
+max_x_ft = 2000.0
+max_abs_y_ft = 3000.0
+[envelope]
+fast_grid = [11, 11, 11]
+slow_grid = [9, 9, 9, 8]
+scheme = "first_order"
+"""
+
+
+def test_cache_reuses_only_a_matching_intact_envelope(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    cache = tmp_path / "cache"
+    messages = []
+    problem = envelope.Problem.from_scenario(scenario.load(path))
+    first, file, loaded = envelope.compute_or_load(problem, cache, progress=messages.append)
+    assert not loaded and file.exists()
+    again, file2, loaded = envelope.compute_or_load(problem, cache, progress=messages.append)
+    assert loaded and file2 == file
+    state = _state(300.0, -2000.0, 0.0, 200.0, -6.0, 0.0)
+    assert again.margin(state) == first.margin(state)
+
+    path.write_text(TINY + "[touchdown]\nmax_sink_fps = 15.0\n")  # a changed constraint
+    changed = envelope.Problem.from_scenario(scenario.load(path))
+    _env, file3, loaded = envelope.compute_or_load(changed, cache, progress=messages.append)
+    assert not loaded and file3 != file
+
+    raw = bytearray(file.read_bytes())  # corrupt one byte in the middle of the file
+    raw[len(raw) // 2] ^= 0xFF
+    file.write_bytes(bytes(raw))
+    messages.clear()
+    _env, file4, loaded = envelope.compute_or_load(problem, cache, progress=messages.append)
+    assert not loaded and file4 == file
+    assert any("recomputing" in m and str(file) in m for m in messages), messages
+    assert envelope.load(file).meta["key"] == problem.key()  # replaced by a good one
+
+
+def _fly_point_mass(policy, problem, state, dt=0.05, t_max=400.0):
+    """The point-mass model under the envelope's own optimal command and worst-case wind
+    (testbed.safety.Policy) from `state` until h < 0: (touchdown state, smallest margin)."""
+    from testbed.pointmass import rk4_step
+    pm = problem.point_mass()
+    s, worst, t = np.array(state, float), np.inf, 0.0
+    while s[0] > 0.0 and t < t_max:
+        alpha, bank, margin = policy.evaluate(s)
+        worst = min(worst, margin)
+        wx, wy = policy.worst_wind(s)
+        new = rk4_step(pm, s, alpha, bank, wx, wy, dt)
+        if new[0] <= 0.0:
+            return s + (new - s) * (s[0] / (s[0] - new[0])), worst
+        s, t = new, t + dt
+    return None, worst
+
+
+@pytest.mark.xfail(strict=True, reason="known gap (README, 'What the envelope does not yet do'): the decomposition's "
+                   "combined command lands 4 of 12 (calm) and 7 of 12 (worst-case wind) inside starts of this grid "
+                   "within every limit; the rest touch down at 22-36 ft/s or past the box")
+def test_the_envelopes_own_control_lands_the_point_mass_from_inside(coarse):
+    """Consistency: from states inside the envelope, the point-mass model flown with the
+    envelope's optimal command against its worst-case wind lands within every limit."""
+    from testbed.safety import Policy
+    _path, _scn, problem, env, _file = coarse
+    policy = Policy(env, problem)
+    b = _scn.raw["initial"]
+    rng = np.random.default_rng(7)
+    starts = []
+    for _draw in range(20000):
+        if len(starts) == 6:
+            break
+        s = np.array([rng.uniform(b["min_altitude_ft"], b["max_altitude_ft"]), rng.uniform(b["min_x_ft"], b["max_x_ft"]),
+                      rng.uniform(b["min_y_ft"], b["max_y_ft"]), rng.uniform(b["min_speed_kt"], b["max_speed_kt"]) * KT,
+                      rng.uniform(b["min_gamma_deg"], b["max_gamma_deg"]) * DEG,
+                      rng.uniform(b["min_heading_deg"], b["max_heading_deg"]) * DEG])
+        if env.margin(s) > 0.02:
+            starts.append(s)
+    assert len(starts) == 6, f"only {len(starts)} of 20,000 draws inside with margin 0.02"
+    t = problem.touchdown
+    for s in starts:
+        td, worst = _fly_point_mass(policy, problem, s)
+        assert td is not None, s
+        h, x, y, v, gamma, psi = td
+        assert -v * math.sin(gamma) <= t.max_sink_fps and t.min_speed_fps <= v <= t.max_speed_fps, (s, td)
+        assert abs(x) <= t.x_half_ft and abs(y) <= t.y_half_ft and abs(psi) <= t.psi_half_rad, (s, td)

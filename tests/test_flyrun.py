@@ -1,0 +1,213 @@
+"""Run K of a scenario flown closed loop in JSBSim: landings with and without the safety
+controller, outside starts, the MCAP and rerun logs, reproducibility and bad inputs.
+
+One coarse envelope (low ceiling, small grids) is computed once for the module; every
+scenario below differs from it only in keys the envelope does not depend on, so they
+all load it from the same cache."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from rerun.chunk import RrdReader
+
+from testbed import envelope as envelope_module
+from testbed import scenario as scenario_module
+from testbed.cli import main
+from testbed.errors import InputError
+from testbed.flyrun import RUN_COLUMNS, envelope_slice, fly_run
+from testbed.initial import initial_state
+
+ENVELOPE = """
+[flight_domain]
+max_altitude_ft = 2500.0
+min_x_ft = -10000.0
+max_x_ft = 3000.0
+max_abs_y_ft = 4000.0
+[envelope]
+fast_grid = [17, 17, 17]
+slow_grid = [13, 15, 13, 12]
+"""
+BOX = dict(min_altitude_ft=800.0, max_altitude_ft=1500.0, min_x_ft=-7000.0, max_x_ft=-3000.0,
+           min_y_ft=-800.0, max_y_ft=800.0, min_speed_kt=190.0, max_speed_kt=240.0,
+           min_gamma_deg=-16.0, max_gamma_deg=-8.0, min_heading_deg=-15.0, max_heading_deg=15.0)
+
+
+def _toml(sections):
+    lines = []
+    for section, keys in sections.items():
+        lines.append(f"[{section}]")
+        lines += [f"{k} = {json.dumps(v)}" for k, v in keys.items()]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.fixture(scope="module")
+def make(tmp_path_factory):
+    """make(name, **sections) -> (Scenario, Envelope, envelope path): the coarse envelope
+    scenario with the given sections' keys, its envelope from one shared cache."""
+    root = tmp_path_factory.mktemp("flyrun")
+    cache = root / "cache"
+
+    def build(name, **sections):
+        initial = {"distribution": "inside", "margin": 0.05, **BOX, **sections.pop("initial", {})}
+        path = root / f"{name}.toml"
+        path.write_text(f'name = "{name}"\n' + ENVELOPE + _toml({"initial": initial, "campaign": {"runs": 50, "seed": 11},
+                                                                  **sections}))
+        scn = scenario_module.load(path)
+        env, env_path, _ = envelope_module.compute_or_load(envelope_module.Problem.from_scenario(scn), cache, progress=lambda m: None)
+        return scn, env, env_path
+    return build
+
+
+def _runs(make, name, runs, **sections):
+    scn, env, path = make(name, **sections)
+    return [fly_run(scn, k, None, env, path, log_mcap=False) for k in runs]
+
+
+FINAL = {"distribution": "box", "min_altitude_ft": 900.0, "max_altitude_ft": 1000.0,
+         "min_x_ft": -7000.0, "max_x_ft": -6500.0, "min_y_ft": -300.0, "max_y_ft": 300.0,
+         "min_speed_kt": 200.0, "max_speed_kt": 230.0, "min_gamma_deg": -9.0, "max_gamma_deg": -8.0,
+         "min_heading_deg": -5.0, "max_heading_deg": 5.0}  # a straight-in final approach
+
+
+def test_approach_alone_lands_from_nominal_conditions_in_calm_air(make):
+    rows = _runs(make, "approach", range(3), guidance={"nominal": "approach"}, controller={"enabled": False},
+                 wind_sampling={"mode": "calm"}, initial=FINAL)
+    for row in rows:
+        assert set(row) == set(RUN_COLUMNS)
+        assert row["outcome"] == "landed" and row["landed"] == 1, row
+        assert row["interventions"] == 0 and row["wind_max_fps"] < 1e-6  # calm: JSBSim's total wind is round-off
+
+
+PILOT_RUNS = range(6)
+
+
+@pytest.fixture(scope="module")
+def pilot_rows(make):
+    """Rows of the same seeded inside starts flown by the careless pilot, controller on and
+    off, under sampled winds inside the bound and under the worst-case wind."""
+    out = {}
+    for wind in ("sampled", "worst-case"):
+        for on in (True, False):
+            out[wind, on] = _runs(make, f"pilot-{wind}-{on}", PILOT_RUNS, guidance={"nominal": "pilot"},
+                                  controller={"enabled": on}, wind_sampling={"mode": wind, "clip_to_bound": True},
+                                  initial={"margin": 0.01})
+    return out
+
+
+@pytest.mark.parametrize("wind", ["sampled", "worst-case"])
+def test_pilot_inside_the_envelope_with_the_controller_lands(pilot_rows, wind):
+    rows = pilot_rows[wind, True]
+    assert all(r["grp"] == "inside" and r["margin0"] >= 0.01 for r in rows)
+    assert [r["outcome"] for r in rows] == ["landed"] * len(rows), [(r["outcome"], r["reason"]) for r in rows]
+    assert any(r["interventions"] > 0 for r in rows)  # the pilot alone would not have
+    assert all(r["min_margin"] > 0.0 for r in rows)   # never left the envelope
+
+
+def test_controller_off_fails_more_often(pilot_rows):
+    for wind in ("sampled", "worst-case"):
+        on = sum(r["landed"] for r in pilot_rows[wind, True])
+        off = sum(r["landed"] for r in pilot_rows[wind, False])
+        assert off < on, (wind, on, off)
+        # Same starts: the draws depend on (seed, K) only, not on the controller.
+        assert [r["x0_ft"] for r in pilot_rows[wind, True]] == [r["x0_ft"] for r in pilot_rows[wind, False]]
+
+
+def test_outside_starts_under_the_worst_case_wind_mostly_fail(make):
+    rows = _runs(make, "outside", range(6), guidance={"nominal": "approach"}, controller={"enabled": True},
+                 wind_sampling={"mode": "worst-case"}, initial={"distribution": "outside", "margin": 0.05})
+    assert all(r["grp"] == "outside" and r["margin0"] <= -0.05 for r in rows)
+    assert sum(r["landed"] for r in rows) <= len(rows) // 3, [(r["outcome"], r["reason"]) for r in rows]
+
+
+def _read_mcap(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        messages = [(channel.topic, message.log_time, json.loads(message.data))
+                    for _schema, channel, message in reader.iter_messages(log_time_order=False)]
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    return summary, messages, metadata
+
+
+def test_fly_command_writes_mcap_and_rerun_that_read_back(make, tmp_path, monkeypatch, capsys):
+    scn, env, env_path = make("logged", guidance={"nominal": "approach"}, controller={"enabled": False},
+                              wind_sampling={"mode": "mean"}, logging={"every_steps": 2}, initial=FINAL)
+    monkeypatch.setenv("GLIDEBACK_CACHE", str(env_path.parent))
+    out = tmp_path / "run"
+    code = main(["fly", str(scn.source), "--run", "2", "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == ["run.mcap", "run.rrd"]
+    row = fly_run(scn, 2, None, env, env_path, log_mcap=False)
+    assert code == (0 if row["landed"] else 1)
+    assert row["td_t_s"] is not None  # a touchdown, landed or not: its figures are printed
+    for name in ("sink rate", "speed", "heading", "first contact", "outcome", "interventions", "min margin"):
+        assert name in printed
+
+    summary, messages, metadata = _read_mcap(out / "run.mcap")
+    channels = {c.topic: c for c in summary.channels.values()}
+    assert set(channels) == {"/state", "/command", "/wind", "/envelope", "/events"}
+    for ch in channels.values():
+        assert ch.message_encoding == "json" and summary.schemas[ch.schema_id].encoding == "jsonschema"
+    assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+    counts = summary.statistics.channel_message_counts
+    guidance_steps = round(row["sim_s"] * scn.raw["guidance"]["rate_hz"])  # one row per guidance step, plus the final sample
+    rows_logged = counts[channels["/state"].id]
+    assert abs(rows_logged - (guidance_steps + 1) / 2) <= 1.5
+    assert counts[channels["/command"].id] == counts[channels["/wind"].id] == counts[channels["/envelope"].id] == rows_logged
+    events = [m[2] for m in messages if m[0] == "/events"]
+    assert events[0]["kind"] == "start"
+    if row["landed"]:
+        assert events[-1]["kind"] == "touchdown" and events[-1]["detail"]["landed"] is True
+        assert events[-1]["detail"]["sink_rate_fps"] == pytest.approx(row["td_sink_fps"])
+    starts = sum(e["kind"] == "intervention_start" for e in events)
+    assert starts == row["interventions"] == sum(e["kind"] == "intervention_end" for e in events)
+    state = [m for m in messages if m[0] == "/state"]
+    assert state[0][2]["h_ft"] == pytest.approx(row["h0_ft"]) and state[0][1] == 0
+    assert all(m[1] == round(m[2]["t"] * 1e9) for m in state)
+    meta = metadata["glideback"]
+    assert meta["scenario"] == "logged" and json.loads(meta["run_index"]) == 2 and json.loads(meta["seed"]) == 11
+    assert len(meta["vehicle_sha256"]) == 64 and len(meta["scenario_sha256"]) == 64 and "glideback" in meta["code_version"]
+
+    reader = RrdReader(out / "run.rrd")
+    entities = {chunk.entity_path for chunk in reader.stream()}
+    assert {"/world/runway", "/world/touchdown_box", "/world/envelope_slice", "/runs/2/trajectory", "/runs/2/h_ft",
+            "/runs/2/margin", "/runs/2/vehicle"} <= entities
+
+
+def test_envelope_slice_points_lie_on_the_boundary(make):
+    _scn, env, _path = make("slice")
+    points = envelope_slice(env)
+    assert points.ndim == 2 and points.shape[1] == 3 and len(points) > 10
+    assert np.all(points[:, 0] >= 0.0) and np.all(points[:, 2] == 0.0)
+    grid_points = env.grid_state(np.column_stack([points, np.zeros((len(points), 3))]))[:, [0, 1, 2, 5]]
+    sign = 1.0 if env.slow.metadata["set"] == "V >= 0" else -1.0
+    values = sign * env.slow.value(grid_points)
+    assert np.max(np.abs(values)) < 0.05 * np.ptp(sign * env.slow.values)
+
+
+def test_run_k_is_reproducible_and_its_draws_depend_on_seed_and_k_only(make):
+    scn, env, path = make("repeat", guidance={"nominal": "pilot"}, wind_sampling={"mode": "sampled", "turbulence": "light"},
+                          initial={"distribution": "box"})
+    a, b = (fly_run(scn, 4, None, env, path, log_mcap=False) for _ in range(2))
+    wall = ("wall_s", "jsbsim_s")
+    assert {k: v for k, v in a.items() if k not in wall} == {k: v for k, v in b.items() if k not in wall}
+    assert 0.0 < a["jsbsim_s"] < a["wall_s"]
+    assert fly_run(scn, 5, None, env, path, log_mcap=False)["x0_ft"] != a["x0_ft"]
+    assert np.array_equal(initial_state(scn, env, 4)[0], [a[k] for k in ("h0_ft", "x0_ft", "y0_ft", "v0_fps", "gamma0_rad", "psi0_rad")])
+
+
+def test_bad_inputs_are_input_errors_naming_the_key(make, tmp_path, capsys):
+    scn, env, path = make("impossible", initial={"distribution": "inside", "margin": 0.99, "max_draws": 600})
+    with pytest.raises(InputError, match=r"\[initial\] max_draws = 600"):
+        fly_run(scn, 0, None, env, path, log_mcap=False)
+    with pytest.raises(InputError, match="run index"):
+        fly_run(scn, -1, None, env, path, log_mcap=False)
+    scn6, env6, path6 = make("no-6d", controller={"source": "6d"})
+    with pytest.raises(InputError, match=r"\[controller\] source"):
+        fly_run(scn6, 0, None, env6, path6, log_mcap=False)
+    assert main(["fly", str(tmp_path / "missing.toml"), "--run", "0"]) == 2
+    assert main(["fly", str(scn.source), "--run", "50", "--out", str(tmp_path / "x")]) == 2
+    assert "[campaign] runs" in capsys.readouterr().err
