@@ -104,13 +104,21 @@ PLAN_LOOK_AHEAD_FT = 50.0  # the slow plan looks at least this far down
 
 
 @nb.njit(cache=True)
+def _inv_stretch_slope(q, s):
+    """d(xi)/dq of the stretch (testbed.stretch) at physical q: 1 / sqrt(1 + (q / s)^2)."""
+    return 1.0 / math.sqrt(1.0 + (q / s) ** 2) if s > 0.0 else 1.0
+
+
+@nb.njit(cache=True)
 def slow_plan(state, vf, levels_ft, maps, wind_altitude_ft, wind_bounds, combo_v, combo_gamma, combo_turn,
               combo_count, work):
     """The slow problem's plan at state (h, x, y, V, gamma, psi): the pseudo-control (its
     gamma rad and signed turn rate rad/s) whose arc down to the highest stored level at
     least PLAN_LOOK_AHEAD_FT below ends where the stored value, worst over the wind
-    corners, is lowest: the choice the height march itself makes (testbed.envelope
-    .slow_by_height), read at the state. combo_*: SlowRLV's pseudo-controls per h level
+    bound, is lowest: nearly the choice the height march makes (testbed.envelope
+    .slow_by_height), read at the state. The worst wind is taken to first order: one
+    lookup at the mid-wind arc end plus the gradient times the drift of the wind's
+    half-range (the march takes the corners exactly). combo_*: SlowRLV's pseudo-controls per h level
     (rows), combo_count their number. Returns (gamma, turn, value); value 1e300 when no
     level lies below or no pseudo-control is offered. work: scratch of at least 8."""
     h, x0, y0, psi0 = state[0], state[1], state[2], state[5]
@@ -128,8 +136,11 @@ def slow_plan(state, vf, levels_ft, maps, wind_altitude_ft, wind_bounds, combo_v
         return best_gamma, best_turn, best
     drop = max(h - levels_ft[k], 1.0)
     wx_lo, wx_hi, wy_lo, wy_hi = wind_bound(wind_altitude_ft, wind_bounds, max(h, 0.0))
+    wx_mid, wy_mid = 0.5 * (wx_lo + wx_hi), 0.5 * (wy_lo + wy_hi)
+    wx_half, wy_half = 0.5 * (wx_hi - wx_lo), 0.5 * (wy_hi - wy_lo)
     q, gq = work[0:4], work[4:8]
     s0, c0 = math.sin(psi0), math.cos(psi0)
+    level = stretch(levels_ft[k], maps[0], 0.0)
     for c in range(int(combo_count[row])):
         v, gamma = combo_v[row, c], combo_gamma[row, c]
         sink = -v * math.sin(gamma)
@@ -145,17 +156,15 @@ def slow_plan(state, vf, levels_ft, maps, wind_altitude_ft, wind_bounds, combo_v
                 dx, dy = cot * (math.sin(p1) - s0) / w, -cot * (math.cos(p1) - c0) / w
             else:
                 dx, dy = cot * c0 * drop, cot * s0 * drop
-            worst = -1e300
-            for corner in range(4):
-                wx = wx_lo if corner < 2 else wx_hi
-                wy = wy_lo if corner % 2 == 0 else wy_hi
-                q[0] = stretch(levels_ft[k], maps[0], 0.0)
-                q[1] = stretch(x0 + dx + wx / sink * drop, maps[1], 0.0)
-                q[2] = stretch(y0 + dy + wy / sink * drop, maps[2], 0.0)
-                q[3] = p1
-                worst = max(worst, lookup(vf, q, gq)[0])
-            if worst < best:
-                best, best_gamma, best_turn = worst, gamma, side * combo_turn[row, c]
+            x1, y1 = x0 + dx + wx_mid / sink * drop, y0 + dy + wy_mid / sink * drop
+            q[0], q[1], q[2], q[3] = level, stretch(x1, maps[1], 0.0), stretch(y1, maps[2], 0.0), p1
+            value = lookup(vf, q, gq)[0]
+            # the worst corner to first order: the gradient (per physical ft) times the
+            # drift the wind's half-range adds over the drop
+            value += (abs(gq[1]) * _inv_stretch_slope(x1, maps[1]) * wx_half
+                      + abs(gq[2]) * _inv_stretch_slope(y1, maps[2]) * wy_half) * drop / sink
+            if value < best:
+                best, best_gamma, best_turn = value, gamma, side * combo_turn[row, c]
     return best_gamma, best_turn, best
 
 

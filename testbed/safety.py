@@ -16,23 +16,26 @@ are {V <= 0} with the control minimising V, the paper's {V >= 0} with it maximis
   exact aero model (L, D at the state's h, V) over the candidate alphas (the table
   breakpoints: exact for the tabulated model) and the closed-form bank of
   testbed.rlv_systems; only the V, gamma, psi costates enter, none stretched.
-- source "decomposition", with m_f the fast margin at (h, V, gamma), m_s the slow margin
-  at (h, x, y, psi) (the margin is min(m_f, m_s)):
+- source "decomposition", with m_f the fast margin at (h, V, gamma) capped by the flare
+  limit (reach-avoid envelopes, testbed.queries.flare_margin) and m_s the slow margin at
+  (h, x, y, psi) (read along the flight path for reach-avoid envelopes, testbed.queries),
+  the margin being min(m_f, m_s):
+  * where the flare limit binds: alpha at its maximum, wings level (the hardest pull-up);
   * where the fast margin binds (m_f <= m_s), the fast problem's exact optimum: its
     optimal alpha (FastRLV.optimal_control, exact aero at the state: the fast problem owns
     the energy and the flare) and its optimal |mu| (mu_max where it wants less vertical
-    lift, else wings level), on the side of the slow problem's optimal turn (the sign of
-    the psi costate; with a zero psi costate, the side that turns towards psi = 0); except
-    that where it wants the wings level, the bank is 0.
-  * where the slow margin binds, the slow problem's optimal pseudo-control (V*, gamma*,
-    psi_dot*) (SlowRLV.optimal_control on the slow value's gradient), flown as a cascade:
-    the bank is the coordinated turn psi_dot* asks for, atan(|psi_dot*| V / g) (at most
-    mu_max), on its side; alpha gives the lift that brings gamma to gamma* at
-    GAMMA_GAIN_PER_S, (V k (gamma* - gamma) + g cos(gamma)) / cos(mu), through the C_L
-    table, clipped to the control box. The fast problem's margin is the larger one there,
-    so it has room to spare for the slow plan.
-  Hence where the fast margin binds the command is the fast problem's exact optimum; where
-  the slow margin binds it follows the slow problem's plan.
+    lift, else wings level), on the side the slow value's psi costate asks for (with a
+    zero costate, the side that turns towards psi = 0);
+  * where the slow margin binds, the slow plan (V*, gamma*, psi_dot*):
+    testbed.queries.slow_plan for reach-avoid envelopes (the pseudo-control whose arc
+    down to the stored level below ends lowest in the stored value), SlowRLV.optimal_control
+    on the slow gradient for the paper's. It is flown as a cascade: the bank is the
+    coordinated turn psi_dot* asks for, atan(|psi_dot*| V / g) (at most mu_max), on its
+    side; alpha gives the lift that brings gamma to gamma* at GAMMA_GAIN_PER_S,
+    (V k (gamma* - gamma) + g cos(gamma)) / cos(mu), through the C_L table, clipped to the
+    control box. The fast margin is the larger one there, so it has room for the plan.
+  The slow plan, the one costly part (a lookup per pseudo-control and turn side), is
+  computed only where the slow margin binds.
 
 `worst_wind` is the wind of the envelope's bound at the state's h (problem.wind_box:
 mean +/- wind_bound_sigmas sigma, linear in altitude) that most reduces the margin: the
@@ -97,6 +100,12 @@ def _decomposition(state, fast_vf, slow_vf, fast_params, slow_params, pm, maps, 
                 return alpha_hi, 0.0, (min(m_f, m_s) if on_fast and on_slow else np.nan), m_f, m_s
     margin = min(m_f, m_s) if on_fast and on_slow else np.nan
     _fast_optimal_control(xf, gf, fast_params, uf)
+    alpha, mu_max = uf[0], fast_params[0][8]
+    if m_f <= m_s:  # the fast margin binds: its exact optimum, on the slow value's turn side
+        if uf[1] == 0.0:
+            return alpha, 0.0, margin, m_f, m_s
+        side = signs[1] * math.copysign(1.0, gs[3]) if gs[3] != 0.0 else _toward_runway_heading(state[5])
+        return alpha, side * mu_max, margin, m_f, m_s
     if slow_read[0]:  # the plan the height march makes, read at the state (testbed.queries)
         us[1], us[2], _best = slow_plan(state, slow_vf, slow_read[1], maps[:3], slow_read[2], slow_read[3],
                                         slow_params[1], slow_params[2], slow_params[3], slow_params[4], work[19:27])
@@ -104,10 +113,7 @@ def _decomposition(state, fast_vf, slow_vf, fast_params, slow_params, pm, maps, 
     else:
         _slow_optimal_control(xs, gs, slow_params, us)
         turn_known = gs[3] != 0.0
-    alpha, mu_max = uf[0], fast_params[0][8]
     side = math.copysign(1.0, us[2]) if turn_known else _toward_runway_heading(state[5])
-    if m_f <= m_s:  # the fast margin binds: its exact optimum
-        return alpha, (side * mu_max if uf[1] != 0.0 else 0.0), margin, m_f, m_s
     # the slow margin binds: fly its optimal pseudo-control, the flight path gamma* and
     # the turn psi_dot*, with the lift that brings gamma to gamma* at GAMMA_GAIN_PER_S
     h, v, gamma = max(state[0], 0.0), state[3], state[4]

@@ -1,7 +1,9 @@
 """The safety controller (testbed.safety) over a coarse reach-avoid envelope of a small,
 low-ceiling scenario: its margin against the envelope's, take-over and hand-back with
-hysteresis, the optimal command and the worst wind against the point-mass dynamics, both
-sign conventions, and the 6D path on a synthetic 6D value function."""
+hysteresis, the command where each of the flare limit, the fast margin and the slow
+margin binds, the worst wind against the slow value read as the envelope reads it
+(testbed.queries.slow_value), the sign conventions, and the 6D path on a synthetic 6D
+value function."""
 
 import math
 
@@ -9,10 +11,11 @@ import numpy as np
 import pytest
 
 import reach
-from testbed import envelope, scenario
-from testbed.pointmass import derivatives
-from testbed.safety import Policy, SafetyController, optimal_command
-from testbed.stretch import jacobian
+from testbed import envelope, queries, scenario
+from testbed.pointmass import derivatives, lift_drag_gravity
+from testbed.rlv_systems import SlowRLV
+from testbed.safety import GAMMA_GAIN_PER_S, Policy, SafetyController, optimal_command
+from testbed.stretch import jacobian, to_physical
 
 SCENARIO = """
 name = "safety-test"
@@ -48,6 +51,25 @@ def _states(problem, rng, n):
     return rng.uniform(lo, hi, (n, 6))
 
 
+def _approach_states(problem, rng, n):
+    """Random states low on the approach (ft, ft/s, rad), descending, heading about down
+    the runway: where the slow margin is good enough for the fast margin or the flare limit
+    to bind on this coarse envelope."""
+    d = problem.domain
+    lo = [0.0, -2000.0, -200.0, d.min_speed_fps, math.radians(-40.0), -0.2]
+    hi = [300.0, 0.0, 200.0, d.max_speed_fps, math.radians(-5.0), 0.2]
+    return rng.uniform(lo, hi, (n, 6))
+
+
+def _slow_read(env):
+    """The arguments testbed.queries reads the marched slow value with, from the envelope's
+    public parts: (lookup arrays, levels ft, [s_h, s_x, s_y], wind altitudes ft, bounds)."""
+    stretch, table = env.meta["stretch"], env.meta["wind_bound_table"]
+    levels = to_physical(env.slow.grid.coordinate_vectors[0], *stretch["h"])
+    return (queries.lookup_args(env.slow), levels, np.array([stretch[k][0] for k in ("h", "x", "y")]),
+            np.array(table["altitude_ft"], float), np.array(table["bounds"], float))
+
+
 def _physical_gradient(env, vf, state, names):
     """Gradient of vf's interpolant (with its margin sign) in physical units at a state,
     axes `names` of (h, x, y, V, gamma, psi)."""
@@ -56,8 +78,9 @@ def _physical_gradient(env, vf, state, names):
     grad = vf.gradient(point)
     stretch = env.meta["stretch"]
     for k, name in enumerate(names):
-        if name in stretch and (name != "gamma" or vf is env.fast):
-            grad[k] /= jacobian(point[k], stretch[name][0])
+        key = "fast_h" if name == "h" and vf is env.fast else name
+        if key in stretch and (name != "gamma" or vf is env.fast):
+            grad[k] /= jacobian(point[k], stretch[key][0])
     sign = 1.0 if vf.metadata["set"] == "V >= 0" else -1.0
     return sign * grad, index
 
@@ -77,9 +100,15 @@ def test_margin_is_the_envelopes(setup):
     states = _states(problem, np.random.default_rng(1), 500)
     states[:20, 0] = 5000.0  # above the grid: NaN, as Envelope.margin says
     margins = np.array([policy.evaluate(s)[2] for s in states])
-    np.testing.assert_array_equal(np.isnan(margins), np.isnan(env.margin(states)))
-    assert np.isnan(margins[:20]).all() and not np.isnan(margins[20:]).any()
-    np.testing.assert_allclose(margins[20:], env.margin(states[20:]), rtol=0, atol=1e-12)
+    expected = env.margin(states)
+    np.testing.assert_array_equal(np.isnan(margins), np.isnan(expected))
+    # a descending state's slow margin is read where its flight path meets the level below,
+    # which may lie off the grid (NaN); a level or climbing state is read where it is
+    level = states[:, 4] > -queries.MIN_DESCENT_RAD
+    assert np.isnan(margins[:20]).all() and not np.isnan(margins[20:][level[20:]]).any()
+    assert level[20:].sum() >= 50 and (~np.isnan(margins[20:])).sum() >= 400
+    finite = ~np.isnan(expected)
+    np.testing.assert_allclose(margins[finite], expected[finite], rtol=0, atol=1e-12)
 
 
 def _best_state(env, problem, n=4000):
@@ -140,23 +169,45 @@ def test_hysteresis_does_not_chatter(setup):
     assert controller.interventions == [(1.0, 4.0), (6.0, None)]
 
 
-def _binding(policy, states):
-    """Split states by which margin binds: (fast-binding, slow-binding) lists of
-    (state, alpha, bank)."""
-    fast, slow = [], []
-    for s in states:
-        alpha, bank, _m, m_f, m_s = policy.parts(s)
-        (fast if m_f <= m_s else slow).append((s, alpha, bank))
-    return fast, slow
+def _sign(vf):
+    """+1 where vf's safe set is {V >= 0}, -1 where it is {V <= 0}."""
+    return 1.0 if vf.metadata["set"] == "V >= 0" else -1.0
+
+
+def _split(env, problem, policy, states):
+    """States by what binds (testbed.safety._decomposition): {"flare", "fast", "slow"} ->
+    lists of (state, alpha, bank); states whose margin is NaN are left out. Checks on the
+    way that the fast margin is the fast value's capped by the flare limit."""
+    pm, alpha_max, max_sink = problem.point_mass(), problem.domain.max_alpha_rad, problem.touchdown.max_sink_fps
+    raw = _sign(env.fast) * env.fast.value(env.grid_state(states, gamma=True)[:, [0, 3, 4]])
+    flare = queries.flare_margins(np.ascontiguousarray(states), pm, alpha_max, max_sink)
+    out = {"flare": [], "fast": [], "slow": []}
+    for s, m_raw, m_flare in zip(states, raw, flare):
+        alpha, bank, margin, m_f, m_s = policy.parts(s)
+        if math.isnan(margin):
+            continue
+        assert m_f == pytest.approx(min(m_raw, m_flare), abs=1e-12)
+        kind = "flare" if m_flare < m_raw and m_flare <= m_s else "fast" if m_f <= m_s else "slow"
+        out[kind].append((s, alpha, bank))
+    return out
+
+
+def test_where_the_flare_limit_binds_the_command_is_the_hardest_pull_up(setup):
+    env, problem, policy = setup
+    flare = _split(env, problem, policy, _approach_states(problem, np.random.default_rng(10), 1500))["flare"]
+    assert len(flare) >= 10
+    for _state, alpha, bank in flare:
+        assert (alpha, bank) == (problem.domain.max_alpha_rad, 0.0)
 
 
 def test_where_the_fast_margin_binds_the_command_beats_every_other(setup):
-    """The fast problem's exact optimum: no command in the box raises the binding (fast)
-    margin faster along the point-mass model; the opposite command does worse."""
+    """Where the fast margin binds and the flare limit does not: the fast problem's exact
+    optimum, so no command in the box raises the fast margin faster along the point-mass
+    model; the opposite command does worse."""
     env, problem, policy = setup
     d, pm = problem.domain, problem.point_mass()
     rng = np.random.default_rng(5)
-    fast, _slow = _binding(policy, _states(problem, rng, 3000))
+    fast = _split(env, problem, policy, _approach_states(problem, rng, 400))["fast"]
     assert len(fast) >= 20
     strictly_better = 0
     for state, alpha, bank in fast[:20]:
@@ -171,38 +222,70 @@ def test_where_the_fast_margin_binds_the_command_beats_every_other(setup):
     assert strictly_better >= 15
 
 
-def test_where_the_slow_margin_binds_the_turn_is_on_its_side_and_keeps_the_flare(setup):
+def test_where_the_slow_margin_binds_the_command_flies_the_slow_plan(setup):
+    """Where the slow margin binds, the command flies queries.slow_plan (over SlowRLV's
+    pseudo-controls of the envelope): the bank is the coordinated turn of the plan's turn
+    rate, on its side and at most mu_max, wings level where the plan does not turn; alpha
+    makes gamma' = GAMMA_GAIN_PER_S (gamma* - gamma), or, clipped to the alpha box, comes
+    as close as the box allows."""
     env, problem, policy = setup
     d, pm = problem.domain, problem.point_mass()
-    _fast, slow = _binding(policy, _states(problem, np.random.default_rng(6), 400))
-    assert len(slow) >= 20
-    turned = 0
+    vf, levels, maps, altitudes, bounds = _slow_read(env)
+    combos = envelope.pseudo_controls(problem, env.fast, env.slow.grid.coordinate_vectors[0], True)
+    params = SlowRLV(env.slow.grid, combos, problem.wind_box(levels), control_mode="min", stretch_ft=tuple(maps)).params
+    rng = np.random.default_rng(6)
+    states = np.vstack([_approach_states(problem, rng, 200), _states(problem, rng, 100)])
+    slow = _split(env, problem, policy, states)["slow"]
+    assert len(slow) >= 100
+    work, turning, tracked = np.empty(8), 0, 0
     for state, alpha, bank in slow:
-        ours = _rate(env, env.slow, SLOW, state, pm, alpha, bank)
-        mirrored = _rate(env, env.slow, SLOW, state, pm, alpha, -bank)
-        assert ours >= mirrored - 1e-12 * (abs(ours) + 1e-12)
-        turned += ours > mirrored
-        if 0.0 < abs(bank) < d.max_bank_rad:  # the fast problem wanted the wings level: lift still holds the path
-            assert derivatives(pm, state[0], state[3], state[4], state[5], alpha, bank, 0.0, 0.0)[4] >= -1e-12
-    assert turned >= 5
+        gamma_star, turn, value = queries.slow_plan(state, vf, levels, maps, altitudes, bounds, *params[1:5], work)
+        assert value < 1e300  # every state here has a level below and pseudo-controls to fly
+        h, v, gamma, psi = state[0], state[3], state[4], state[5]
+        if turn == 0.0:
+            assert bank == 0.0
+        else:
+            g = lift_drag_gravity(pm, h, v, alpha)[2]
+            assert math.copysign(1.0, bank) == math.copysign(1.0, turn)
+            assert abs(bank) == pytest.approx(min(math.atan(abs(turn) * v / g), d.max_bank_rad), rel=1e-12)
+            turning += 1
+        gamma_rate = derivatives(pm, h, v, gamma, psi, alpha, bank, 0.0, 0.0)[4]
+        wanted = GAMMA_GAIN_PER_S * (gamma_star - gamma)
+        if d.min_alpha_rad < alpha < d.max_alpha_rad:
+            assert gamma_rate == pytest.approx(wanted, rel=1e-6, abs=1e-9)
+            tracked += 1
+        elif alpha == d.max_alpha_rad:
+            assert gamma_rate <= wanted + 1e-9
+        else:
+            assert alpha == d.min_alpha_rad and gamma_rate >= wanted - 1e-9
+    assert turning >= 20 and tracked >= 20
 
 
-def test_worst_wind_is_in_the_bound_and_worst(setup):
+def test_worst_wind_is_a_corner_that_lowers_the_slow_margin_most(setup):
+    """worst_wind is a corner of the bound at the state's h, and no wind in the box lowers
+    the slow margin, read as the envelope reads it (queries.slow_value), more over a short
+    step. The wind enters only x' and y' (V, gamma, psi are air-relative), so the states a
+    step later differ by the wind times the step; the read is piecewise multilinear, and a
+    step of 1e-5 s (some 1e-4 ft) keeps its curvature below 1e-10."""
     env, problem, policy = setup
-    pm = problem.point_mass()
+    args, sign, step_s = _slow_read(env), _sign(env.slow), 1e-5
     rng = np.random.default_rng(7)
-    for state in _states(problem, rng, 30):
+    checked = lowered = 0
+    for state in np.vstack([_states(problem, rng, 30), _approach_states(problem, rng, 30)]):
+        if math.isnan(env.margin(state)):
+            continue
         wx, wy = policy.worst_wind(state)
         lo_x, hi_x, lo_y, hi_y = problem.wind_box(np.array([state[0]]))[0]
         assert min(abs(wx - lo_x), abs(wx - hi_x)) < 1e-9 and min(abs(wy - lo_y), abs(wy - hi_y)) < 1e-9  # a corner
-        worst = _rate(env, env.slow, SLOW, state, pm, 0.1, 0.0, (wx, wy))
-        mean = problem.wind.mean(state[0])
-        others = [mean, *((x, y) for x in (lo_x, hi_x) for y in (lo_y, hi_y)),
-                  *zip(rng.uniform(lo_x, hi_x, 10), rng.uniform(lo_y, hi_y, 10))]
-        if lo_x <= 0.0 <= hi_x and lo_y <= 0.0 <= hi_y:
-            others.append((0.0, 0.0))
-        for w in others:
-            assert worst <= _rate(env, env.slow, SLOW, state, pm, 0.1, 0.0, w) + 1e-12
+        moved = np.array([state + step_s * np.array([0.0, w[0], w[1], 0.0, 0.0, 0.0])
+                          for w in [(wx, wy), problem.wind.mean(state[0]), (0.0, 0.0),
+                                    *((x, y) for x in (lo_x, hi_x) for y in (lo_y, hi_y)),
+                                    *zip(rng.uniform(lo_x, hi_x, 10), rng.uniform(lo_y, hi_y, 10))]])
+        margins = queries.slow_values(moved, *args, sign)
+        assert (margins[0] <= margins[1:] + 1e-10).all()
+        checked += 1
+        lowered += margins[0] < margins[3:7].max() - 1e-10
+    assert checked >= 40 and lowered >= 20
 
 
 def _flipped(vf):
@@ -211,12 +294,28 @@ def _flipped(vf):
     return reach.ValueFunction(vf.grid, -vf.values, dict(vf.metadata, set=flipped))
 
 
+def _interpolated(vf):
+    """The slow value function without its height-march mark: read by 4-D interpolation
+    with SlowRLV's optimal control (the paper's path)."""
+    return reach.ValueFunction(vf.grid, vf.values, {k: v for k, v in vf.metadata.items() if k != "marched_in"})
+
+
 def test_either_sign_convention_gives_the_same_decisions(setup):
+    # A height-marched slow value is {V <= 0} by construction: queries.slow_value reads the
+    # largest (worst) wind corner, queries.slow_plan the smallest stored value, and the flare
+    # cap comes with that reading; flipping its sign would change what is read, not the
+    # convention. So on the reach-avoid path only the fast value is flipped; both are, on
+    # the interpolated (paper's) path, which takes either convention (flare cap left out).
     env, problem, policy = setup
-    other = Policy(envelope.Envelope(_flipped(env.fast), _flipped(env.slow), None, env.meta), problem)
-    for state in _states(problem, np.random.default_rng(8), 100):
-        assert other.evaluate(state) == pytest.approx(policy.evaluate(state), rel=1e-12, abs=1e-12)
-        assert other.worst_wind(state) == policy.worst_wind(state)
+    meta = {k: v for k, v in env.meta.items() if k != "flare"}
+    pairs = [(policy, Policy(envelope.Envelope(_flipped(env.fast), env.slow, None, env.meta), problem)),
+             (Policy(envelope.Envelope(env.fast, _interpolated(env.slow), None, meta), problem),
+              Policy(envelope.Envelope(_flipped(env.fast), _flipped(_interpolated(env.slow)), None, meta), problem))]
+    rng = np.random.default_rng(8)
+    for state in np.vstack([_states(problem, rng, 60), _approach_states(problem, rng, 60)]):
+        for one, other in pairs:
+            assert other.evaluate(state) == pytest.approx(one.evaluate(state), rel=1e-12, abs=1e-12, nan_ok=True)
+            assert other.worst_wind(state) == one.worst_wind(state)
 
 
 @pytest.fixture(scope="module")
