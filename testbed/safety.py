@@ -52,7 +52,7 @@ import numba as nb
 import numpy as np
 
 from testbed.envelope import pseudo_controls
-from testbed.pointmass import alpha_for_lift, lift_drag_gravity
+from testbed.pointmass import alpha_for_lift, lift_drag_gravity, rk4_step
 from testbed.queries import flare_margin, lookup, lookup_args, slow_plan, slow_value, stretch
 from testbed.rlv_systems import FastRLV, SlowRLV, _bank_best, _fast_optimal_control, _slow_optimal_control, candidate_alphas
 from testbed.stretch import to_physical
@@ -265,3 +265,21 @@ class SafetyController:
         s = self._state
         s[0], s[1], s[2], s[3], s[4], s[5] = state6
         return self.policy.worst_wind(s)
+
+
+def fly_point_mass(policy, problem, state, worst_wind=True, dt_s=0.05, t_max_s=400.0):
+    """The point-mass model (the envelope's own model) flown with the policy's command from
+    `state` until h < 0, against the policy's worst-case wind (or in calm air): (touchdown
+    state interpolated to h = 0, or None at the time limit; smallest margin on the way).
+    The envelope's consistency check: from inside, this should land within every limit."""
+    pm = problem.point_mass()
+    s, worst, t = np.array(state, dtype=np.float64), math.inf, 0.0
+    while s[0] > 0.0 and t < t_max_s:
+        alpha, bank, margin = policy.evaluate(s)
+        worst = min(worst, margin)
+        wx, wy = policy.worst_wind(s) if worst_wind else (0.0, 0.0)
+        new = rk4_step(pm, s, alpha, bank, wx, wy, dt_s)
+        if new[0] <= 0.0:
+            return s + (new - s) * (s[0] / (s[0] - new[0])), worst
+        s, t = new, t + dt_s
+    return None, worst

@@ -125,30 +125,13 @@ def test_cache_reuses_only_a_matching_intact_envelope(tmp_path):
     assert envelope.load(file).meta["key"] == problem.key()  # replaced by a good one
 
 
-def _fly_point_mass(policy, problem, state, dt=0.05, t_max=400.0):
-    """The point-mass model under the envelope's own optimal command and worst-case wind
-    (testbed.safety.Policy) from `state` until h < 0: (touchdown state, smallest margin)."""
-    from testbed.pointmass import rk4_step
-    pm = problem.point_mass()
-    s, worst, t = np.array(state, float), np.inf, 0.0
-    while s[0] > 0.0 and t < t_max:
-        alpha, bank, margin = policy.evaluate(s)
-        worst = min(worst, margin)
-        wx, wy = policy.worst_wind(s)
-        new = rk4_step(pm, s, alpha, bank, wx, wy, dt)
-        if new[0] <= 0.0:
-            return s + (new - s) * (s[0] / (s[0] - new[0])), worst
-        s, t = new, t + dt
-    return None, worst
-
-
 @pytest.mark.xfail(strict=True, reason="known gap (README, 'What the envelope does not yet do'): the decomposition's "
                    "combined command lands 4 of 12 (calm) and 7 of 12 (worst-case wind) inside starts of this grid "
                    "within every limit; the rest touch down at 22-36 ft/s or past the box")
 def test_the_envelopes_own_control_lands_the_point_mass_from_inside(coarse):
     """Consistency: from states inside the envelope, the point-mass model flown with the
     envelope's optimal command against its worst-case wind lands within every limit."""
-    from testbed.safety import Policy
+    from testbed.safety import Policy, fly_point_mass
     _path, _scn, problem, env, _file = coarse
     policy = Policy(env, problem)
     b = _scn.raw["initial"]
@@ -166,7 +149,7 @@ def test_the_envelopes_own_control_lands_the_point_mass_from_inside(coarse):
     assert len(starts) == 6, f"only {len(starts)} of 20,000 draws inside with margin 0.02"
     t = problem.touchdown
     for s in starts:
-        td, worst = _fly_point_mass(policy, problem, s)
+        td, _worst = fly_point_mass(policy, problem, s)
         assert td is not None, s
         h, x, y, v, gamma, psi = td
         assert -v * math.sin(gamma) <= t.max_sink_fps and t.min_speed_fps <= v <= t.max_speed_fps, (s, td)
