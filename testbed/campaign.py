@@ -15,6 +15,12 @@ worker that flew it, under `OUT/runs/` (on a cluster: a folder the workers can w
 at the same path). Run K depends on (seed, K) alone, so the rows are the same whatever
 flies them and in whatever order.
 
+A worker that dies in a run (SIGKILL, the out-of-memory killer, a crash in native code;
+on Dask a lost worker) costs that run one attempt: the runs in flight are flown again (in
+a fresh process pool, or resubmitted to the cluster), and a run whose workers died on
+MAX_ATTEMPTS attempts is stored as an "error" row (reason WORKER_LOST, the deaths in its
+traceback column) while the campaign goes on.
+
 Ctrl-C (or a crash) loses no finished run; `--resume` then flies only the missing
 indices into the same store, and refuses a store made from another scenario or another
 envelope. The rerun recording of a resumed campaign is continued in
@@ -27,8 +33,11 @@ import os
 import shutil
 import signal
 import sys
+import tempfile
+import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+import traceback
+from concurrent.futures import FIRST_COMPLETED, CancelledError, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -44,6 +53,9 @@ from testbed.units import FPS_PER_KT
 ENVELOPE_FILE = "envelope.npz"
 RUNS_DIR = "runs"
 IN_FLIGHT_PER_WORKER = 2  # runs queued per worker: enough to keep it busy, few to cancel
+MAX_ATTEMPTS = 2  # attempts of a run whose worker dies, before it is stored as an error row
+WORKER_LOST = "worker died twice (killed by a signal or crashed)"
+TEST_KILL_ENV = "GLIDEBACK_TEST_KILL_RUN"  # test hook only: see _test_kill_armed
 
 
 def cache_dir():
@@ -149,11 +161,11 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
                 bar.update(row)
 
             if scheduler is not None:
-                _fly_dask(scheduler, scn, env_path, out_dir, todo, finished)
+                _fly_dask(scheduler, scn, env, env_path, out_dir, todo, finished, progress)
             elif (workers or os.cpu_count() or 1) == 1 or len(todo) <= 1:
                 _fly_serial(scn, env, env_path, out_dir, todo, finished)
             else:
-                _fly_processes(workers or os.cpu_count(), scn, env_path, out_dir, todo, finished)
+                _fly_processes(workers or os.cpu_count(), scn, env, env_path, out_dir, todo, finished, progress)
         except KeyboardInterrupt as exc:
             interrupted = True
             if rerun_log is not None:
@@ -231,49 +243,171 @@ def _fly_serial(scn, env, env_path, out_dir, todo, finished):
 _WORKER = {}
 
 
-def _init_worker(scn, env_path, out_dir):
+def _init_worker(scn, env_path, out_dir, tracks):
     """Process-pool initializer: one thread for numba and OpenMP (set before numba is first
-    imported in this process), Ctrl-C left to the parent, the envelope loaded once."""
+    imported in this process), Ctrl-C left to the parent, the envelope loaded once, and
+    this worker's track file (the run it flies) cleared."""
     os.environ["NUMBA_NUM_THREADS"] = "1"
     os.environ["OMP_NUM_THREADS"] = "1"
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    track = Path(tracks, str(os.getpid()))
+    track.write_text("")  # a reused pid must not inherit a dead worker's run
     from testbed import envelope as envelope_mod
-    _WORKER.update(scn=scn, env=envelope_mod.load(env_path), env_path=env_path, out_dir=out_dir)
+    _WORKER.update(scn=scn, env=envelope_mod.load(env_path), env_path=env_path, out_dir=out_dir, track=track)
 
 
 def _worker_fly(k):
     w = _WORKER
-    return _fly_one(w["scn"], w["env"], w["env_path"], w["out_dir"], k, w["scn"].raw["logging"]["rerun"])
+    w["track"].write_text(str(k))  # read by the parent only if this process dies
+    doomed = _test_kill_armed(k, w["out_dir"])
+    result = _fly_one(w["scn"], w["env"], w["env_path"], w["out_dir"], k, w["scn"].raw["logging"]["rerun"])
+    if doomed:
+        _sigkill()
+    return result
 
 
-def _fly_processes(workers, scn, env_path, out_dir, todo, finished):
+def _fly_processes(workers, scn, env, env_path, out_dir, todo, finished, progress):
+    """Fly `todo` in local worker processes. A worker that dies breaks the pool: the runs
+    in flight are flown again in a new pool, each death counted against the run the dead
+    worker was flying (from its track file); a run at MAX_ATTEMPTS deaths is stored as an
+    error row."""
     workers = min(workers, len(todo))
+    queue, deaths = list(reversed(todo)), {}
+    with tempfile.TemporaryDirectory(prefix="glideback-pool-") as tracks:
+        while queue:
+            broken = _pool_pass(workers, scn, env_path, out_dir, Path(tracks), queue, finished)
+            if broken is None:
+                return
+            in_flight, dead, stored, shutdown_s = broken
+            blamed = {k: how for k, how in dead.items() if k in in_flight}
+            if not blamed and not stored:
+                raise RuntimeError(f"worker processes died before flying any run (runs {sorted(in_flight)} in flight); "
+                                   "the finished runs are stored, and --resume with --workers 1 flies the rest in "
+                                   "this process")
+            for k, how in blamed.items():
+                deaths.setdefault(k, []).append(how)
+            retry = []
+            for k in sorted(in_flight):
+                if len(deaths.get(k, ())) >= MAX_ATTEMPTS:
+                    finished(_lost_row(scn, env, k, _death_story(k, deaths[k], "process pool")), None)
+                else:
+                    retry.append(k)
+            queue.extend(reversed(retry))
+            how = "; ".join(f"run {k}: {how}" for k, how in sorted(blamed.items())) or "between runs"
+            progress(f"a worker process died ({how}); pool shut down in {shutdown_s:.2f} s, "
+                     f"runs {retry} flown again in a new pool")
+
+
+def _pool_pass(workers, scn, env_path, out_dir, tracks, queue, finished):
+    """Fly runs popped from `queue` in one process pool. -> None when every run is stored,
+    or, when the pool breaks: (runs in flight, {run a dead worker was flying: how it
+    died}, runs stored by this pool, seconds to shut the broken pool down)."""
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                               initializer=_init_worker, initargs=(scn, env_path, out_dir))
-    queue, pending = list(reversed(todo)), {}
+                               initializer=_init_worker, initargs=(scn, env_path, out_dir, tracks))
+    pending, stored = {}, 0
     try:
-        while queue or pending:
-            while queue and len(pending) < IN_FLIGHT_PER_WORKER * workers:
-                k = queue.pop()
-                pending[pool.submit(_worker_fly, k)] = k
-            ready, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for future in ready:
-                k = pending.pop(future)
-                try:
-                    result = future.result()
-                except BrokenProcessPool:
-                    raise RuntimeError(f"a worker process died (killed, or crashed in native code) with run {k} "
-                                       f"among runs {sorted([k, *pending.values()])} in flight; the finished runs are "
-                                       "stored, and --resume with --workers 1 flies the rest in this process") from None
-                finished(*result)
+        try:
+            while queue or pending:
+                while queue and len(pending) < IN_FLIGHT_PER_WORKER * workers:
+                    future = pool.submit(_worker_fly, queue[-1])
+                    pending[future] = queue.pop()
+                ready, _ = wait(pending, return_when=FIRST_COMPLETED)
+                broken = False
+                for future in ready:
+                    if isinstance(future.exception(), BrokenProcessPool):
+                        broken = True
+                        continue
+                    result = future.result()  # any other exception (e.g. InputError) stops the campaign
+                    del pending[future]
+                    finished(*result)
+                    stored += 1
+                if broken:
+                    raise BrokenProcessPool
+        except BrokenProcessPool:
+            t0 = time.monotonic()
+            processes = list(pool._processes.values())  # the pool forgets them at shutdown
+            pool.shutdown(wait=True)  # joins every worker: the exit codes are final
+            return sorted(pending.values()), _dead_runs(processes, tracks), stored, time.monotonic() - t0
     except BaseException:
         for future in pending:
             future.cancel()
-        for process in list(getattr(pool, "_processes", {}).values()):  # runs in flight are abandoned
+        for process in list((getattr(pool, "_processes", None) or {}).values()):  # runs in flight are abandoned
             process.terminate()
         pool.shutdown(wait=True, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
+    return None
+
+
+def _dead_runs(processes, tracks):
+    """{run index: how its worker died} for the workers of a broken pool that died on their
+    own. The pool terminates (SIGTERM) the survivors once one dies, so SIGTERM deaths are
+    counted only when no worker died otherwise."""
+    died = {p.pid: p.exitcode for p in processes if p.exitcode not in (0, None)}
+    own = {pid: code for pid, code in died.items() if code != -signal.SIGTERM} or died
+    runs = {}
+    for pid, code in own.items():
+        track = Path(tracks, str(pid))
+        text = track.read_text().strip() if track.is_file() else ""
+        if text:
+            runs[int(text)] = f"pid {pid} {_exit_name(code)}"
+    return runs
+
+
+def _exit_name(code):
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exited with code {code}"
+
+
+def _death_story(k, deaths, where):
+    """The traceback column of a run lost with its workers."""
+    head = (f"run {k} was never finished: the {where} worker flying it died on each of its "
+            f"{len(deaths)} attempts, so it was not tried again:")
+    lines = [head, *(f"  attempt {i}: {how}" for i, how in enumerate(deaths, 1))]
+    lines.append("SIGKILL is an outside kill or the kernel's out-of-memory killer; SIGSEGV, SIGBUS or SIGABRT a crash "
+                 f"in native code (JSBSim, numba). `glideback fly SCENARIO --run {k}` flies it alone in one process.")
+    return "\n".join(lines) + "\n"
+
+
+def _lost_row(scn, env, k, story):
+    """The error row of run K, lost with its workers: the start and group drawn as fly_run
+    draws them (from (seed, K) alone); the flight's columns NULL (its record died with the
+    worker), no interventions and not landed."""
+    from testbed.flyrun import RUN_COLUMNS
+    from testbed.initial import initial_state
+    state0, margin0, group = initial_state(scn, env, k)
+    row = dict.fromkeys(RUN_COLUMNS)
+    row.update(zip(("h0_ft", "x0_ft", "y0_ft", "v0_fps", "gamma0_rad", "psi0_rad"), map(float, state0)))
+    row.update(run_index=int(k), seed=int(scn.raw["campaign"]["seed"]), grp=group, margin0=float(margin0),
+               wind_mode=scn.raw["wind_sampling"]["mode"], outcome="error", reason=WORKER_LOST, landed=0,
+               interventions=0, intervention_s=0.0, traceback=story)
+    return row
+
+
+def _test_kill_armed(k, out_dir):
+    """Test hook, inert unless $GLIDEBACK_TEST_KILL_RUN is set in the workers' environment:
+    "K" kills (SIGKILL) the worker flying run K on its first attempt, "K:always" on every
+    attempt; each kill appends the worker's pid to OUT/.test-kills-K (so a retry knows it
+    is one). -> True when this attempt dies: 10 ms into the flight, or at its end."""
+    spec = os.environ.get(TEST_KILL_ENV)
+    if not spec:
+        return False
+    run, _, mode = spec.partition(":")
+    marker = Path(out_dir, f".test-kills-{k}")
+    if int(run) != k or (mode != "always" and marker.exists()):
+        return False
+    with marker.open("a") as f:
+        f.write(f"{os.getpid()}\n")
+    threading.Timer(0.01, _sigkill).start()
+    return True
+
+
+def _sigkill():
+    os.kill(os.getpid(), signal.SIGKILL)
 
 
 _DASK_ENVELOPES = {}
@@ -284,7 +418,6 @@ def _dask_fly(scn, env_bytes, env_sha, out_dir, k):
     (loaded once per worker process, checked against its SHA-256)."""
     cached = _DASK_ENVELOPES.get(env_sha)
     if cached is None:
-        import tempfile
         from testbed import envelope as envelope_mod
         if hashlib.sha256(env_bytes).hexdigest() != env_sha:
             raise ValueError("envelope bytes do not match their SHA-256")
@@ -295,12 +428,22 @@ def _dask_fly(scn, env_bytes, env_sha, out_dir, k):
         cached = _DASK_ENVELOPES[env_sha] = (envelope_mod.load(env_path), env_path)
     env, env_path = cached
     Path(out_dir, RUNS_DIR).mkdir(parents=True, exist_ok=True)
-    return _fly_one(scn, env, env_path, out_dir, k, scn.raw["logging"]["rerun"])
+    doomed = _test_kill_armed(k, out_dir)
+    result = _fly_one(scn, env, env_path, out_dir, k, scn.raw["logging"]["rerun"])
+    if doomed:
+        _sigkill()
+    return result
 
 
-def _fly_dask(address, scn, env_path, out_dir, todo, finished):
+def _fly_dask(address, scn, env, env_path, out_dir, todo, finished, progress):
+    """Fly `todo` on a Dask cluster. The scheduler itself moves the runs of a lost worker
+    to the others, and gives up on one (KilledWorker) after its workers died
+    `distributed.scheduler.allowed-failures` + 1 times (default 3 + 1; Dask blames every
+    run sent to a dying worker, not only the one it was flying). A run given up on, or
+    whose future was cancelled, is submitted again, and stored as an error row at
+    MAX_ATTEMPTS losses."""
     try:
-        from distributed import Client, as_completed
+        from distributed import Client, KilledWorker, as_completed
     except ImportError:
         raise InputError("--scheduler needs Dask: python -m pip install 'dask[distributed]'") from None
     try:
@@ -309,18 +452,32 @@ def _fly_dask(address, scn, env_path, out_dir, todo, finished):
         raise InputError(f"--scheduler {address}: cannot reach the Dask scheduler ({exc})") from None
     with client:
         data = env_path.read_bytes()
-        env_future, sha = client.scatter(data, broadcast=True), hashlib.sha256(data).hexdigest()
+        # a task, not scattered data: the scheduler recomputes it if every worker holding it dies
+        env_future, sha = client.submit(bytes, data, pure=False), hashlib.sha256(data).hexdigest()
         target = str(out_dir.resolve())  # the workers' working folders are not ours
+        runs, losses = {}, {}
 
         def submit(k):
-            return client.submit(_dask_fly, scn, env_future, sha, target, k, pure=False)
+            future = client.submit(_dask_fly, scn, env_future, sha, target, k, pure=False)
+            runs[future] = k
+            return future
 
         queue = list(reversed(todo))
         window = IN_FLIGHT_PER_WORKER * max(1, sum(client.nthreads().values()))
         futures = as_completed([submit(queue.pop()) for _ in range(min(window, len(queue)))])
         try:
             for future in futures:
-                finished(*future.result())
+                k = runs.pop(future)
+                try:
+                    result = future.result()
+                except (KilledWorker, CancelledError) as exc:
+                    losses.setdefault(k, []).append("".join(traceback.format_exception_only(exc)).strip())
+                    if len(losses[k]) < MAX_ATTEMPTS:
+                        progress(f"run {k}: its Dask worker was lost ({type(exc).__name__}); submitted again")
+                        futures.add(submit(k))
+                        continue
+                    result = (_lost_row(scn, env, k, _death_story(k, losses[k], "Dask")), None)
+                finished(*result)
                 if queue:
                     futures.add(submit(queue.pop()))
         except BaseException:

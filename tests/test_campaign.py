@@ -1,7 +1,9 @@
 """Campaigns fly real JSBSim runs through fly_run: serial, two worker processes and a Dask
 LocalCluster give the same rows; an interrupted campaign (stopped part way, or Ctrl-C)
-resumes to exactly one row per run, identical to an uninterrupted one; bad scenarios
-and folders are refused before anything is written.
+resumes to exactly one row per run, identical to an uninterrupted one; a worker killed
+(SIGKILL) in a run costs that run one attempt, and a run whose workers die twice is an
+error row while the campaign goes on; bad scenarios and folders are refused before
+anything is written.
 
 The scenario is small on purpose: a coarse envelope over a low domain and short
 straight-in approaches from the box, controller off (this tests the machinery, not the
@@ -18,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from testbed import scenario
-from testbed.campaign import run_campaign
+from testbed.campaign import TEST_KILL_ENV, WORKER_LOST, run_campaign
 from testbed.cli import main
 from testbed.errors import InputError
 from testbed.flyrun import RUN_COLUMNS
@@ -155,6 +157,72 @@ def test_ctrl_c_keeps_finished_runs_and_resume_flies_the_rest(setup, cache):
     assert result.flown == RUNS - len(kept)
     assert _flight_rows(out) == rows
     assert (out / "campaign-resume-1.rrd").is_file()
+
+
+START_COLUMNS = ("run_index", "seed", "grp", "h0_ft", "x0_ft", "y0_ft", "v0_fps", "gamma0_rad", "psi0_rad",
+                 "margin0", "wind_mode")
+
+
+def _kills(out_dir, k):
+    """The pids of the workers the test hook killed flying run k."""
+    marker = out_dir / f".test-kills-{k}"
+    return marker.read_text().split() if marker.is_file() else []
+
+
+def test_a_worker_killed_in_a_run_is_retried_in_a_new_pool(setup, cache, monkeypatch):
+    path, root, rows, _ = setup
+    out = root / "killed-once"
+    monkeypatch.setenv(TEST_KILL_ENV, "5")  # SIGKILL the worker flying run 5, first attempt only
+    lines = []
+    result = run_campaign(path, out, workers=2, report=False, progress=lines.append)
+    assert (result.stored, result.flown, result.interrupted) == (RUNS, RUNS, False)
+    assert len(_kills(out, 5)) == 1
+    assert [line for line in lines if "worker process died" in line][0].startswith(
+        "a worker process died (run 5: pid ")
+    assert "killed by SIGKILL" in "".join(lines)
+    assert _flight_rows(out) == rows  # one row per run, run 5 as the serial campaign flew it
+    logs = sorted(p.name for p in (out / "runs").iterdir())
+    assert logs == sorted(f"run-{k}.mcap" for k in range(RUNS))  # the killed attempt's .part was replaced
+
+
+def test_a_run_whose_worker_dies_twice_is_an_error_row(setup, cache, monkeypatch):
+    path, root, rows, _ = setup
+    out = root / "killed-always"
+    monkeypatch.setenv(TEST_KILL_ENV, "5:always")
+    result = run_campaign(path, out, workers=2, progress=lambda _line: None)
+    assert (result.stored, result.interrupted) == (RUNS, False)
+    assert len(set(_kills(out, 5))) == 2  # two attempts, two worker processes
+    got = _flight_rows(out)
+    assert [r["run_index"] for r in got] == list(range(RUNS))
+    assert got[:5] + got[6:] == rows[:5] + rows[6:]
+    lost = got[5]
+    assert (lost["outcome"], lost["reason"], lost["landed"]) == ("error", WORKER_LOST, 0)
+    assert {c: lost[c] for c in START_COLUMNS} == {c: rows[5][c] for c in START_COLUMNS}
+    assert lost["td_x_ft"] is None and lost["sim_s"] is None and lost["ok_sink"] is None
+    assert "attempt 1: pid" in lost["traceback"] and "attempt 2: pid" in lost["traceback"]
+    assert lost["traceback"].count("killed by SIGKILL") == 2
+    summary = (out / "summary.json").read_text()  # the report takes the error row
+    assert f'"runs": {RUNS}' in summary and WORKER_LOST in (out / "summary.md").read_text()
+
+
+def test_a_run_that_loses_its_dask_worker_twice_is_an_error_row(setup, cache, monkeypatch):
+    import dask
+    from distributed import LocalCluster
+    path, root, rows, _ = setup
+    out = root / "dask-killed"
+    monkeypatch.setenv(TEST_KILL_ENV, "5:always")
+    lines = []
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        result = run_campaign(path, out, scheduler=cluster.scheduler_address, report=False, progress=lines.append)
+    assert (result.stored, result.interrupted) == (RUNS, False)
+    tries = dask.config.get("distributed.scheduler.allowed-failures") + 1  # Dask's own, per submission
+    assert len(set(_kills(out, 5))) == 2 * tries
+    assert "run 5: its Dask worker was lost (KilledWorker); submitted again" in lines
+    got = _flight_rows(out)
+    assert got[:5] + got[6:] == rows[:5] + rows[6:]
+    assert (got[5]["outcome"], got[5]["reason"]) == ("error", WORKER_LOST)
+    assert {c: got[5][c] for c in START_COLUMNS} == {c: rows[5][c] for c in START_COLUMNS}
+    assert got[5]["traceback"].count("KilledWorker") == 2
 
 
 BAD = {
