@@ -49,7 +49,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 import reach
 from reach.specialize import PACKAGE_DIGEST
@@ -59,7 +58,7 @@ from testbed.errors import InputError
 from testbed.aero import alpha_for_lift_coefficient
 from testbed.atmosphere import density_speed_of_sound
 from testbed.pointmass import PointMassParams, lift_drag_gravity, make_params
-from testbed.rlv_systems import FastRLV, SixDRLV, SlowRLV, candidate_alphas, glide_band, turn_rate_bound
+from testbed.rlv_systems import FastRLV, SixDRLV, SlowRLV, candidate_alphas, glide_band, hull_indices, turn_rate_bound
 from testbed.stretch import to_grid, to_physical
 from testbed.vehicle import load_vehicle
 from testbed.winds import load_profile
@@ -474,7 +473,7 @@ def steady_glide(pm, h, v, mu, alpha_range):
         if lift * math.cos(mu) < 0.999 * g * math.cos(gamma):
             return None  # beyond the table's largest lift
         gamma = -math.atan2(drag, lift * math.cos(mu))
-    return gamma, g * math.tan(mu) / v
+    return gamma, turn_rate(pm, h, v, mu)
 
 
 def glides(problem, pm, fast_vf, h_ft):
@@ -667,11 +666,7 @@ def _band_vertices(cot, omega, inv_sink):
     degenerate. Exact for a value linear across a band's arcs, close for thin bands."""
     n = cot.size
     points = np.column_stack([np.concatenate([cot, cot]), np.concatenate([omega, -omega]), np.concatenate([inv_sink, inv_sink])])
-    try:
-        vertices = ConvexHull(points).vertices
-    except QhullError:
-        return np.arange(n)
-    return np.unique(vertices % n)
+    return np.unique(hull_indices(points) % n)
 
 
 def slow_by_height(problem, fast_vf, progress=print):

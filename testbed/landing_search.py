@@ -19,9 +19,8 @@ import math
 import numba as nb
 import numpy as np
 
-from testbed.aero import coefficients
-from testbed.atmosphere import density_speed_of_sound, gravity_fps2
-from testbed.pointmass import alpha_for_lift
+from testbed.atmosphere import gravity_fps2
+from testbed.pointmass import alpha_for_lift, rk4_step
 
 SINK_FLOOR_FPS = (2.0, 6.0, 12.0)  # s0 of the schedules
 FLARE_TIME_S = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0)  # tau of the schedules
@@ -32,6 +31,7 @@ GAMMA_GAIN_PER_S = (0.5, 1.0, 2.0)  # k of the flight-path response
 def _lands(pm, h, v, gamma, s0, tau, k, limits, dt, t_max):
     """Fly one policy from (h, V, gamma); 1 if it touches down within the limits."""
     max_sink, v_td_lo, v_td_hi, v_lo, v_hi, g_lo, g_hi, ceiling, alpha_lo, alpha_hi = limits
+    state = np.zeros(6)  # wings level, psi = 0: x and y do not enter
     t = 0.0
     while t < t_max:
         if v < v_lo or v > v_hi or gamma < g_lo or gamma > g_hi or h > ceiling:
@@ -41,7 +41,9 @@ def _lands(pm, h, v, gamma, s0, tau, k, limits, dt, t_max):
         g = gravity_fps2(h + pm.runway_elevation_ft)
         lift = v * k * (gamma_cmd - gamma) + g * math.cos(gamma)
         alpha = alpha_for_lift(pm, h, v, lift, alpha_lo, alpha_hi)
-        h_new, v_new, gamma_new = _rk4(pm, h, v, gamma, alpha, dt)
+        state[0], state[3], state[4] = h, v, gamma
+        step = rk4_step(pm, state, alpha, 0.0, 0.0, 0.0, dt)
+        h_new, v_new, gamma_new = step[0], step[3], step[4]
         if h_new <= 0.0:
             f = h / (h - h_new)  # interpolate to the crossing
             v_td = v + f * (v_new - v)
@@ -51,27 +53,6 @@ def _lands(pm, h, v, gamma, s0, tau, k, limits, dt, t_max):
         h, v, gamma = h_new, v_new, gamma_new
         t += dt
     return 0
-
-
-@nb.njit(cache=True)
-def _rates(pm, h, v, gamma, alpha):
-    """(h', V', gamma') of the wings-level point mass, ft/s, ft/s^2, rad/s."""
-    rho, a = density_speed_of_sound(h + pm.runway_elevation_ft)
-    from_q = 0.5 * rho * v * v * pm.S_over_m
-    cl, cd = coefficients(alpha, v / a, pm.alpha_bp_deg, pm.mach_bp, pm.CL, pm.CD)
-    g = gravity_fps2(h + pm.runway_elevation_ft)
-    return v * math.sin(gamma), -from_q * cd - g * math.sin(gamma), (from_q * cl - g * math.cos(gamma)) / v
-
-
-@nb.njit(cache=True)
-def _rk4(pm, h, v, gamma, alpha, dt):
-    """One classical Runge-Kutta step of dt s with alpha held."""
-    a1, b1, c1 = _rates(pm, h, v, gamma, alpha)
-    a2, b2, c2 = _rates(pm, h + 0.5 * dt * a1, v + 0.5 * dt * b1, gamma + 0.5 * dt * c1, alpha)
-    a3, b3, c3 = _rates(pm, h + 0.5 * dt * a2, v + 0.5 * dt * b2, gamma + 0.5 * dt * c2, alpha)
-    a4, b4, c4 = _rates(pm, h + dt * a3, v + dt * b3, gamma + dt * c3, alpha)
-    return (h + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4), v + dt / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4),
-            gamma + dt / 6.0 * (c1 + 2 * c2 + 2 * c3 + c4))
 
 
 @nb.njit(cache=True, parallel=True)

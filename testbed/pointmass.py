@@ -72,14 +72,19 @@ def make_params(vehicle, runway_elevation_ft=0.0, atmosphere="us1976") -> PointM
 
 
 @nb.njit(cache=True)
+def _air(p, h_msl):
+    """(density slug/ft^3, speed of sound ft/s) at h_msl (ft) in the params' atmosphere."""
+    if p.atmosphere == US1976:
+        return density_speed_of_sound(h_msl)
+    return exponential_density_speed_of_sound(h_msl)
+
+
+@nb.njit(cache=True)
 def lift_drag_gravity(p, h, V, alpha):
     """(L/m, D/m, g), all in ft/s^2, at height h (ft above the runway), airspeed V (ft/s)
     and angle of attack alpha (rad)."""
     h_msl = h + p.runway_elevation_ft
-    if p.atmosphere == US1976:
-        rho, a = density_speed_of_sound(h_msl)
-    else:
-        rho, a = exponential_density_speed_of_sound(h_msl)
+    rho, a = _air(p, h_msl)
     cl, cd = coefficients(alpha, V / a, p.alpha_bp_deg, p.mach_bp, p.CL, p.CD)
     q_s_over_m = 0.5 * rho * V * V * p.S_over_m
     return q_s_over_m * cl, q_s_over_m * cd, gravity_fps2(h_msl)
@@ -90,11 +95,7 @@ def alpha_for_lift(p, h, V, lift_per_mass, alpha_lo, alpha_hi):
     """The angle of attack (rad, clipped to [alpha_lo, alpha_hi]) that gives lift per unit
     mass lift_per_mass (ft/s^2) at height h (ft above the runway) and airspeed V (ft/s):
     C_L inverted through the tables at this Mach number."""
-    h_msl = h + p.runway_elevation_ft
-    if p.atmosphere == US1976:
-        rho, a = density_speed_of_sound(h_msl)
-    else:
-        rho, a = exponential_density_speed_of_sound(h_msl)
+    rho, a = _air(p, h + p.runway_elevation_ft)
     cl = lift_per_mass / (0.5 * rho * V * V * p.S_over_m)
     alpha = alpha_for_lift_coefficient(cl, V / a, p.alpha_bp_deg, p.mach_bp, p.CL)
     return min(max(alpha, alpha_lo), alpha_hi)

@@ -378,8 +378,13 @@ def hull_vertices(v, gamma, turn):
     """Indices of the pseudo-controls that can be optimal. The slow Hamiltonian's control
     term is linear in (V sin(gamma), V cos(gamma), turn bound), so its optimum over a finite
     set is attained at a vertex of the set's convex hull: the other pseudo-controls are
-    dropped, exactly. Degenerate sets (fewer than 5 points, or flat) are kept whole."""
-    points = np.column_stack([v * np.sin(gamma), v * np.cos(gamma), turn])
+    dropped, exactly."""
+    return hull_indices(np.column_stack([v * np.sin(gamma), v * np.cos(gamma), turn]))
+
+
+def hull_indices(points):
+    """Indices (sorted) of the vertices of the convex hull of points (n, 3); all of them
+    when the set is degenerate (fewer than 5 points, or flat)."""
     if len(points) < 5:
         return np.arange(len(points))
     try:
