@@ -164,6 +164,7 @@ class Policy:
         if source == "6d" and envelope.sixd is None:
             raise ValueError("source '6d' needs an envelope with a 6D value function (envelope spec sixd_grid)")
         self.source = source
+        self._last_key, self._last = None, None
         d = problem.domain
         pm = problem.point_mass()
         stretch = envelope.meta.get("stretch", {})
@@ -199,22 +200,33 @@ class Policy:
         else:
             self._slow_read = (False, np.zeros(1), np.zeros(1), np.zeros((4, 1)), 0.0)
 
+    def _run(self, state6):
+        """Evaluate at state6 unless it is the state evaluated last (the work buffer then
+        still holds its grid point and gradient): the flight loop asks for the worst wind
+        and the command at the same state, and a decision is the costly part."""
+        key = (float(state6[0]), float(state6[1]), float(state6[2]), float(state6[3]), float(state6[4]),
+               float(state6[5]))
+        if key != self._last_key:
+            if self.source == "6d":
+                self._last = _sixd(state6, self._vf, self._pm, self._alphas, self._maps, self._consts, self._work)
+            else:
+                self._last = _decomposition(state6, self._fast_vf, self._slow_vf, self._fast.params, self._slow.params,
+                                            self._pm, self._maps, self._signs, self._slow_read, self._work)
+            self._last_key = key
+        return self._last
+
     def evaluate(self, state6):
         """(alpha rad, bank rad, margin) at one state (h, x, y, V, gamma, psi); margin NaN off the grids."""
-        if self.source == "6d":
-            return _sixd(state6, self._vf, self._pm, self._alphas, self._maps, self._consts, self._work)
-        return _decomposition(state6, self._fast_vf, self._slow_vf, self._fast.params, self._slow.params, self._pm,
-                              self._maps, self._signs, self._slow_read, self._work)[:3]
+        return self._run(state6)[:3]
 
     def parts(self, state6):
         """Decomposition only: (alpha, bank, margin, fast margin, slow margin)."""
-        return _decomposition(state6, self._fast_vf, self._slow_vf, self._fast.params, self._slow.params, self._pm,
-                              self._maps, self._signs, self._slow_read, self._work)
+        return self._run(state6)
 
     def worst_wind(self, state6):
         """(W_x, W_y) ft/s: the wind of the bound at the state's h that most reduces the
         margin, from the slow (decomposition) or 6D value's gradient."""
-        self.evaluate(state6)  # leaves the clamped grid state and its gradient in the work buffer
+        self._run(state6)  # leaves the clamped grid state and its gradient in the work buffer
         if self.source == "6d":
             p, sign = self._work[6:12], self._consts[0]
         else:
