@@ -15,13 +15,9 @@ import math
 
 import numpy as np
 
-from testbed import envelope, scenario
+from testbed import envelope, initial, scenario
 from testbed.safety import Policy, fly_point_mass
-from testbed.units import FPS_PER_KT
-
-BOX = (("altitude_ft", 1.0), ("x_ft", 1.0), ("y_ft", 1.0), ("speed_kt", FPS_PER_KT), ("gamma_deg", math.radians(1.0)),
-       ("heading_deg", math.radians(1.0)))
-
+from testbed.sim import Touchdown
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -36,12 +32,12 @@ def main():
     problem = envelope.Problem.from_scenario(scn)
     from testbed.flyrun import cache_dir
     env, _path, _loaded = envelope.compute_or_load(problem, args.cache or cache_dir(), progress=lambda _m: None)
-    policy, box, limits = Policy(env, problem), scn.raw["initial"], problem.touchdown
+    policy, (lo, hi), limits = Policy(env, problem), initial.box(scn), problem.touchdown
     rng = np.random.default_rng(args.seed)
     outcomes = collections.Counter()
     flown = 0
     while flown < args.starts:
-        start = np.array([rng.uniform(box[f"min_{k}"], box[f"max_{k}"]) * f for k, f in BOX])
+        start = rng.uniform(lo, hi)
         if not env.margin(start) > args.margin:
             continue
         flown += 1
@@ -50,11 +46,8 @@ def main():
             outcomes["no touchdown"] += 1
             continue
         _h, x, y, v, gamma, psi = td
-        broken = [name for name, ok in (("sink", -v * math.sin(gamma) <= limits.max_sink_fps),
-                                        ("speed", limits.min_speed_fps <= v <= limits.max_speed_fps),
-                                        ("x", abs(x) <= limits.x_half_ft), ("y", abs(y) <= limits.y_half_ft),
-                                        ("heading", abs(psi) <= limits.psi_half_rad)) if not ok]
-        outcomes[",".join(broken) or "landed"] += 1
+        checks = limits.check(Touchdown(0.0, x, y, v, gamma, psi, -v * math.sin(gamma), "main"))
+        outcomes[",".join(name for name, (_value, _limit, ok) in checks.items() if not ok) or "landed"] += 1
     print(json.dumps(dict(scenario=scn.name, starts=flown, wind="calm" if args.calm else "worst-case",
                           landed=outcomes["landed"], outcomes=dict(outcomes))))
 
