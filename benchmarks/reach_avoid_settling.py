@@ -23,19 +23,7 @@ INTEGRATOR = {"first_order": "tvd_rk1", "eno2": "tvd_rk2", "eno3": "tvd_rk3", "w
 
 
 def fast_problem(scenario_path):
-    problem = envelope.Problem.from_scenario(load(scenario_path))
-    grid = envelope.fast_grid(problem, True)
-    d = problem.domain
-    names = ("h", "V", "gamma")
-    scales = envelope.stretches(problem, names, True, stretch_gamma=True)
-    system = envelope.FastRLV(problem.point_mass(), grid, (d.min_alpha_rad, d.max_alpha_rad), d.max_bank_rad,
-                              control_mode="min", live=envelope._live(problem, names, grid, True, stretch_gamma=True),
-                              stretch_h_ft=scales[0][0], stretch_gamma_rad=scales[2])
-    h, v, g = envelope.physical_mesh(grid, scales)
-    dh = envelope._ground_spacing(grid, scales[0])
-    target = envelope._touchdown_fast(problem, h, v, g, dh)
-    constraint = envelope._domain_fast(problem, h, v, g, target, d.max_altitude_ft, dh)
-    return system, grid, grid.broadcast(-target), grid.broadcast(-constraint)
+    return envelope.fast_reach_avoid(envelope.Problem.from_scenario(load(scenario_path)))
 
 
 def settle(scheme, system, grid, target, constraint, late_s, window_s):

@@ -28,21 +28,12 @@ INTEGRATOR = {"first_order": "tvd_rk1", "eno2": "tvd_rk2", "eno3": "tvd_rk3", "w
 
 
 def fast_value(problem, scheme):
-    """The reach-avoid fast value function of `problem` with `scheme`."""
-    grid = envelope.fast_grid(problem, True)
-    d = problem.domain
-    names = ("h", "V", "gamma")
-    scales = envelope.stretches(problem, names, True, stretch_gamma=True)
-    system = envelope.FastRLV(problem.point_mass(), grid, (d.min_alpha_rad, d.max_alpha_rad), d.max_bank_rad,
-                              control_mode="min", live=envelope._live(problem, names, grid, True, stretch_gamma=True),
-                              stretch_h_ft=scales[0][0], stretch_gamma_rad=scales[2])
-    h, v, g = envelope.physical_mesh(grid, scales)
-    dh = envelope._ground_spacing(grid, scales[0])
-    target = envelope._touchdown_fast(problem, h, v, g, dh)
-    constraint = envelope._domain_fast(problem, h, v, g, target, d.max_altitude_ft, dh)
+    """The reach-avoid fast value function of `problem` with `scheme`, and the fast grid's stretches."""
+    system, grid, target, constraint = envelope.fast_reach_avoid(problem)
     options = envelope._solver_options(problem, True, scheme=scheme)
-    return reach.solve(system, grid, grid.broadcast(-target), None, formulation="reach_avoid",
-                       constraint=grid.broadcast(-constraint), integrator=INTEGRATOR[scheme], **options), scales
+    vf = reach.solve(system, grid, target, None, formulation="reach_avoid", constraint=constraint,
+                     integrator=INTEGRATOR[scheme], **options)
+    return vf, envelope.stretches(problem, ("h", "V", "gamma"), True, stretch_gamma=True)
 
 
 def sample_states(problem, n, seed=0):

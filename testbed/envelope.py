@@ -568,6 +568,23 @@ def _solver_options(problem, reach_avoid, scheme=None, label=None, progress=None
     return options
 
 
+def fast_reach_avoid(problem):
+    """The reach-avoid fast problem of `problem`, ready for reach.solve: (system, grid,
+    target values, constraint values) on the stretched, padded fast grid."""
+    d = problem.domain
+    grid = fast_grid(problem, True)
+    names = ("h", "V", "gamma")
+    scales = stretches(problem, names, True, stretch_gamma=True)
+    system = FastRLV(problem.point_mass(), grid, (d.min_alpha_rad, d.max_alpha_rad), d.max_bank_rad, control_mode="min",
+                     live=_live(problem, names, grid, True, stretch_gamma=True), stretch_h_ft=scales[0][0],
+                     stretch_gamma_rad=scales[2])
+    h, v, g = physical_mesh(grid, scales)
+    dh = _ground_spacing(grid, scales[0])
+    target = _touchdown_fast(problem, h, v, g, dh)
+    constraint = _domain_fast(problem, h, v, g, target, d.max_altitude_ft, dh)
+    return system, grid, grid.broadcast(-target), grid.broadcast(-constraint)
+
+
 def compute(problem, progress=print):
     """Solve the envelope for `problem` (a Problem); progress(str) reports each stage and
     its timing. Returns an Envelope."""
@@ -578,20 +595,11 @@ def compute(problem, progress=print):
     mode = "min" if reach_avoid else "max"
     timings = {}
 
-    grid = fast_grid(problem, reach_avoid)
-    scales = stretches(problem, ("h", "V", "gamma"), reach_avoid, stretch_gamma=True)
-    fast_system = FastRLV(pm, grid, (d.min_alpha_rad, d.max_alpha_rad), d.max_bank_rad, control_mode=mode,
-                          paper_grid=0 if reach_avoid else 5,
-                          live=_live(problem, ("h", "V", "gamma"), grid, reach_avoid, stretch_gamma=True),
-                          stretch_h_ft=scales[0][0], stretch_gamma_rad=scales[2])
-    h, v, g = physical_mesh(grid, scales)
     started = time.perf_counter()
-    progress(f"fast problem (h, V, gamma) on {grid.shape} ...")
     if reach_avoid:
-        dh = _ground_spacing(grid, scales[0])
-        target = _touchdown_fast(problem, h, v, g, dh)
-        fast = reach.solve(fast_system, grid, grid.broadcast(-target), None, formulation="reach_avoid",
-                           constraint=grid.broadcast(-_domain_fast(problem, h, v, g, target, d.max_altitude_ft, dh)),
+        fast_system, grid, target, constraint = fast_reach_avoid(problem)
+        progress(f"fast problem (h, V, gamma) on {grid.shape} ...")
+        fast = reach.solve(fast_system, grid, target, None, formulation="reach_avoid", constraint=constraint,
                            **_solver_options(problem, True, label="fast", progress=progress))
         # H is positively homogeneous in p, so c V solves the problem with c l and c g: the
         # value is stored in units of the sink-rate limit, the slow margin's scale
@@ -599,6 +607,11 @@ def compute(problem, progress=print):
         fast = reach.ValueFunction(fast.grid, fast.values * np.float32(c),
                                    dict(fast.metadata, value_unit=f"{problem.touchdown.max_sink_fps:g} ft/s"))
     else:
+        grid = fast_grid(problem, False)
+        fast_system = FastRLV(pm, grid, (d.min_alpha_rad, d.max_alpha_rad), d.max_bank_rad, control_mode=mode,
+                              paper_grid=5)
+        h, v, g = physical_mesh(grid, stretches(problem, ("h", "V", "gamma"), False))
+        progress(f"fast problem (h, V, gamma) on {grid.shape} ...")
         fast = reach.solve(fast_system, grid, grid.broadcast(l_fast(h, v, g, d, problem.touchdown, problem.cones)),
                            spec["fast_horizon_s"], formulation="viability",
                            **_solver_options(problem, False, label="fast", progress=progress))
