@@ -305,7 +305,7 @@ class Envelope:
         self._gamma_map = tuple(stretch.get("gamma", (0.0, 0.0)))
         self._fast_h_map = tuple(stretch.get("fast_h", self._maps[0]))
         self._fast_point, self._slow_point = np.empty(3), np.empty(4)
-        self._grad3, self._grad4, self._work = np.empty(3), np.empty(4), np.empty(8)
+        self._grad3, self._grad4, self._work = np.empty(3), np.empty(4), np.empty(24)
         # reach-avoid: the fast margin is capped by the flare limit (testbed.queries)
         self._flare = flare_limit(self.meta["flare"]) if "flare" in self.meta else None
         # reach-avoid: the slow value is read on its height levels along the flight path
@@ -355,6 +355,8 @@ class Envelope:
                 vs = vs if on else math.nan
             else:
                 vs = self.slow.value_and_gradient(self._slow_point, self._grad4)
+            if math.isnan(vf) or math.isnan(vs):  # off a grid: unknown (min() would drop a NaN)
+                return math.nan
             margin = min(self._fast_sign * vf, self._slow_sign * vs)
             return min(margin, queries.flare_margin(s, *self._flare)) if self._flare else margin
         fast = self._fast_sign * self.fast.value(self.grid_state(s, gamma=True)[:, [0, 3, 4]])

@@ -80,13 +80,13 @@ def _decomposition(state, fast_vf, slow_vf, fast_params, slow_params, pm, maps, 
     module docstring. maps = [s_h, s_x, s_y, s_gamma, c_gamma, fast s_h] (testbed.stretch); signs =
     [fast, slow] (+1 where the set is V >= 0); slow_read = (by height?, levels_ft, wind
     altitude_ft, wind bounds, max sink ft/s) for testbed.queries (reach-avoid); work:
-    float64 scratch of at least 27."""
+    float64 scratch of at least 43."""
     xf, gf, xs, gs, uf, us = work[0:3], work[3:6], work[6:10], work[10:14], work[14:16], work[16:19]
     h = stretch(state[0], maps[0], 0.0)
     xf[0], xf[1], xf[2] = stretch(state[0], maps[5], 0.0), state[3], stretch(state[4], maps[3], maps[4])
     vf, on_fast = lookup(fast_vf, xf, gf)
     if slow_read[0]:
-        vs, on_slow = slow_value(state, slow_vf, slow_read[1], maps[:3], slow_read[2], slow_read[3], xs, gs, work[19:27])
+        vs, on_slow = slow_value(state, slow_vf, slow_read[1], maps[:3], slow_read[2], slow_read[3], xs, gs, work[19:43])
     else:
         xs[0], xs[1], xs[2], xs[3] = h, stretch(state[1], maps[1], 0.0), stretch(state[2], maps[2], 0.0), state[5]
         vs, on_slow = lookup(slow_vf, xs, gs)
@@ -108,7 +108,7 @@ def _decomposition(state, fast_vf, slow_vf, fast_params, slow_params, pm, maps, 
         return alpha, side * mu_max, margin, m_f, m_s
     if slow_read[0]:  # the plan the height march makes, read at the state (testbed.queries)
         us[1], us[2], _best = slow_plan(state, slow_vf, slow_read[1], maps[:3], slow_read[2], slow_read[3],
-                                        slow_params[1], slow_params[2], slow_params[3], slow_params[4], work[19:27])
+                                        slow_params[1], slow_params[2], slow_params[3], slow_params[4])
         turn_known = us[2] != 0.0
     else:
         _slow_optimal_control(xs, gs, slow_params, us)
@@ -174,7 +174,7 @@ class Policy:
         self._pm = pm
         self._maps = np.array([s_h, s_x, s_y, s_g, c_g, s_fh])
         self._wind = problem.wind.bound_table(problem.wind_bound_sigmas)
-        self._work = np.zeros(32)
+        self._work = np.zeros(48)
         if source == "6d":
             self._vf = lookup_args(envelope.sixd)
             sign = 1.0 if _mode(envelope.sixd) == "max" else -1.0

@@ -19,6 +19,19 @@ def _state(h, x, y, v_kt, gamma_deg, psi_deg):
     return np.array([h, x, y, v_kt * KT, gamma_deg * DEG, psi_deg * DEG])
 
 
+def test_the_margin_of_one_state_is_the_margin_of_the_array(coarse):
+    """Envelope.margin has a one-state path (for the controller) and an array path; they
+    agree to round-off, NaN (off a grid) included, over random states of the domain."""
+    _path, _scn, problem, env, _file = coarse
+    d = problem.domain
+    states = np.random.default_rng(3).uniform(
+        [0.0, d.min_x_ft, -d.max_abs_y_ft, d.min_speed_fps, -0.5, -math.pi],
+        [d.max_altitude_ft, d.max_x_ft, d.max_abs_y_ft, d.max_speed_fps, 0.2, math.pi], (3000, 6))
+    one = np.array([env.margin(s) for s in states])
+    assert np.isnan(one).any() and not np.isnan(one).all()  # the check covers both cases
+    np.testing.assert_allclose(one, env.margin(states), rtol=0, atol=1e-9, equal_nan=True)
+
+
 def test_a_state_seconds_from_a_gentle_touchdown_is_inside(coarse):
     env = coarse[3]
     # 40 ft up, sinking 11 ft/s at 190 kt: touchdown in 3.6 s, 1,145 ft ahead in calm air,
@@ -126,8 +139,9 @@ def test_cache_reuses_only_a_matching_intact_envelope(tmp_path):
 
 
 @pytest.mark.xfail(strict=True, reason="known gap (README, 'What the envelope does not yet do'): the decomposition's "
-                   "combined command lands 4 of 12 (calm) and 7 of 12 (worst-case wind) inside starts of this grid "
-                   "within every limit; the rest touch down at 22-36 ft/s or past the box")
+                   "combined command lands 30 of 40 inside starts of this grid within every limit against the "
+                   "worst-case wind and 7 of 40 in calm air (benchmarks/consistency.py); most of the rest touch down "
+                   "over the sink limit, many short of the box")
 def test_the_envelopes_own_control_lands_the_point_mass_from_inside(coarse):
     """Consistency: from states inside the envelope, the point-mass model flown with the
     envelope's optimal command against its worst-case wind lands within every limit."""

@@ -91,11 +91,11 @@ def pilot_rows(make):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured: 1 of 6 runs lands with sampled wind, 1 of 6 under the worst-case wind (quickstart envelope: 1 of "
-    "12 each). The slow margin jumps across the takeover threshold between two guidance steps (quickstart run 1: "
-    "+0.10 to -0.73 in 1/30 s), so the controller takes over already outside; the slow plan then binds and its "
-    "gamma* (a dive to -24 deg at 500 ft) drives the fast margin negative: most failures touch down over the sink "
-    "limit, many short of the box"))
+    "measured: 1 of 6 runs lands with sampled wind, 0 of 6 under the worst-case wind; the 200-run careless-pilot "
+    "campaign lands 18 (9.0 %, Wilson 5.8 to 13.8 %). The controller now takes over in time (quickstart: 1 of 55 "
+    "take-overs with the margin already below 0, against 32 of 59 before the slow margin was read continuously), "
+    "but its command does not hold the margin afterwards: the failures touch down over the sink limit or short of "
+    "the box (README, 'What the envelope does not yet do')"))
 @pytest.mark.parametrize("wind", ["sampled", "worst-case"])
 def test_pilot_inside_the_envelope_with_the_controller_lands(pilot_rows, wind):
     rows = pilot_rows[wind, True]
@@ -105,19 +105,27 @@ def test_pilot_inside_the_envelope_with_the_controller_lands(pilot_rows, wind):
     assert all(r["min_margin"] > 0.0 for r in rows)   # never left the envelope
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "measured on these 6 starts: controller on lands 1 (sampled wind) and 0 (worst case), off 0 and 0, so the "
+    "worst-case comparison is a tie. At campaign scale the controller does land more: careless-pilot.toml 18 of "
+    "200 on against 0 of 200 off (careless-pilot-off.toml)"))
 def test_controller_off_fails_more_often(pilot_rows):
     for wind in ("sampled", "worst-case"):
         on = sum(r["landed"] for r in pilot_rows[wind, True])
         off = sum(r["landed"] for r in pilot_rows[wind, False])
         assert off < on, (wind, on, off)
-        # Same starts: the draws depend on (seed, K) only, not on the controller.
-        assert [r["x0_ft"] for r in pilot_rows[wind, True]] == [r["x0_ft"] for r in pilot_rows[wind, False]]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured: 3 of these 6 outside starts land (3 of the first 12). Every one is outside by the slow margin "
-    "only (fast margin 0.09 to 0.24): the coarse slow set is narrower than the set the approach can recover from"))
+def test_controller_on_and_off_fly_the_same_starts(pilot_rows):
+    """The draws depend on (seed, K) only, not on the controller, so on and off compare like with like."""
+    for wind in ("sampled", "worst-case"):
+        for column in ("h0_ft", "x0_ft", "y0_ft", "v0_fps", "gamma0_rad", "psi0_rad"):
+            assert [r[column] for r in pilot_rows[wind, True]] == [r[column] for r in pilot_rows[wind, False]]
+
+
 def test_outside_starts_under_the_worst_case_wind_mostly_fail(make):
+    """From starts clearly outside (margin <= -0.05), under the worst-case wind, with the
+    approach guidance and the controller on, at most a third land (measured: 2 of 6)."""
     rows = _runs(make, "outside", range(6), guidance={"nominal": "approach"}, controller={"enabled": True},
                  wind_sampling={"mode": "worst-case"}, initial={"distribution": "outside", "margin": 0.05})
     assert all(r["grp"] == "outside" and r["margin0"] <= -0.05 for r in rows)

@@ -222,6 +222,39 @@ def test_where_the_fast_margin_binds_the_command_beats_every_other(setup):
     assert strictly_better >= 15
 
 
+def test_level_value_is_the_4d_lookup_on_a_level(setup):
+    """queries.level_value (every path reading's and plan arc's lookup, on one stored h
+    level) gives the 4-D multilinear lookup's value, its x, y and psi gradient and its
+    on-grid flag there, x and y clamped the same way and psi wrapped, at random points
+    including off-grid and wrapped ones."""
+    env, _problem, _policy = setup
+    vf = queries.lookup_args(env.slow)
+    g = env.slow.grid
+    rng = np.random.default_rng(11)
+    point, grad = np.empty(4), np.empty(4)
+    span = g.hi - g.lo
+    off = 0
+    for _ in range(400):
+        k = int(rng.integers(0, g.shape[0]))
+        x = rng.uniform(g.lo[1] - 0.1 * span[1], g.hi[1] + 0.1 * span[1])
+        y = rng.uniform(g.lo[2] - 0.1 * span[2], g.hi[2] + 0.1 * span[2])
+        psi = rng.uniform(-3 * math.pi, 3 * math.pi)
+        value, dvdx, dvdy, dvdpsi, on = queries.level_value(vf, k, x, y, psi)
+        point[:] = g.coordinate_vectors[0][k], x, y, psi
+        expected, expected_on = queries.lookup(vf, point, grad)
+        assert on == expected_on
+        off += not on
+        # the level's stored coordinate sits within rounding (~1e-9 of a cell) of the node,
+        # so the 4-D lookup mixes in that much of the next level: agreement to 1e-6
+        assert value == pytest.approx(expected, rel=1e-6, abs=1e-6)
+        assert dvdpsi == pytest.approx(grad[3], rel=1e-6, abs=1e-6)
+        if g.lo[1] < x < g.hi[1]:
+            assert dvdx == pytest.approx(grad[1], rel=1e-6, abs=1e-6)
+        if g.lo[2] < y < g.hi[2]:
+            assert dvdy == pytest.approx(grad[2], rel=1e-6, abs=1e-6)
+    assert 50 < off < 350  # both on- and off-grid points were checked
+
+
 def test_where_the_slow_margin_binds_the_command_flies_the_slow_plan(setup):
     """Where the slow margin binds, the command flies queries.slow_plan (over SlowRLV's
     pseudo-controls of the envelope): the bank is the coordinated turn of the plan's turn
@@ -237,9 +270,9 @@ def test_where_the_slow_margin_binds_the_command_flies_the_slow_plan(setup):
     states = np.vstack([_approach_states(problem, rng, 200), _states(problem, rng, 100)])
     slow = _split(env, problem, policy, states)["slow"]
     assert len(slow) >= 100
-    work, turning, tracked = np.empty(8), 0, 0
+    turning, tracked = 0, 0
     for state, alpha, bank in slow:
-        gamma_star, turn, value = queries.slow_plan(state, vf, levels, maps, altitudes, bounds, *params[1:5], work)
+        gamma_star, turn, value = queries.slow_plan(state, vf, levels, maps, altitudes, bounds, *params[1:5])
         assert value < 1e300  # every state here has a level below and pseudo-controls to fly
         h, v, gamma, psi = state[0], state[3], state[4], state[5]
         if turn == 0.0:
@@ -282,6 +315,8 @@ def test_worst_wind_is_a_corner_that_lowers_the_slow_margin_most(setup):
                                     *((x, y) for x in (lo_x, hi_x) for y in (lo_y, hi_y)),
                                     *zip(rng.uniform(lo_x, hi_x, 10), rng.uniform(lo_y, hi_y, 10))]])
         margins = queries.slow_values(moved, *args, sign)
+        if np.isnan(margins).any():  # at the grid's edge, where some of the moves read off it
+            continue
         assert (margins[0] <= margins[1:] + 1e-10).all()
         checked += 1
         lowered += margins[0] < margins[3:7].max() - 1e-10
