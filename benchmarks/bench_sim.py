@@ -82,8 +82,11 @@ def closed_loop_case(args):
     """Closed-loop stepping against raw JSBSim, measured in this run: runs 0..runs-1 of the
     scenario flown by testbed.flyrun.fly_run with the approach guidance, the safety
     controller and MCAP logging of every guidance step; per repeat, JSBSim steps over the
-    runs' whole wall time (set-up, loop, log written and closed), and the share of it
-    inside JSBSim's own run(). The envelope comes from the cache ($GLIDEBACK_CACHE)."""
+    runs' whole wall time (set-up, loop, log written and closed), the share of it inside
+    JSBSim's own run(), and right after, under the same load, one raw JSBSim flight
+    (bench_steps) for that repeat's fraction of raw; then one more, untimed pass with
+    SafetyController.decide wrapped in a clock, for the share of the wall time inside the
+    controller's decisions. The envelope comes from the cache ($GLIDEBACK_CACHE)."""
     import dataclasses
     import tempfile
 
@@ -95,7 +98,7 @@ def closed_loop_case(args):
                controller=dict(scn.raw["controller"], enabled=True), logging=dict(scn.raw["logging"], mcap=True, every_steps=1))
     scn = dataclasses.replace(scn, raw=raw)
     env, path, _ = envelope.compute_or_load(envelope.Problem.from_scenario(scn), cache_dir(), progress=lambda m: None)
-    rates, inside, outcomes = [], [], []
+    rates, inside, raws, outcomes = [], [], [], []
     with tempfile.TemporaryDirectory() as out:
         fly_run(scn, 0, out, env, path)  # warm-up: numba compilation
         for _ in range(args.repeats):
@@ -103,15 +106,38 @@ def closed_loop_case(args):
             wall = sum(r["wall_s"] for r in rows)
             rates.append(sum(r["steps"] for r in rows) / wall)
             inside.append(sum(r["jsbsim_s"] for r in rows) / wall)
+            raws.append(bench_steps(args.steps, 1, raw=True))
             outcomes = [r["outcome"] for r in rows]
-    raw_rate = bench_steps(args.steps, args.repeats, raw=True)
-    closed = statistics.median(rates)
+        controller_share = _controller_share(lambda: [fly_run(scn, k, out, env, path) for k in range(args.runs)])
+    fraction = statistics.median(c / r for c, r in zip(rates, raws))
     return {"case": "closed-loop", "scenario": scn.name, "runs_per_repeat": args.runs, "outcomes": outcomes,
             "sim_rate_hz": raw["sim"]["rate_hz"], "guidance_rate_hz": raw["guidance"]["rate_hz"],
-            "jsbsim_raw_steps_per_second": round(raw_rate), "closed_loop_steps_per_second": round(closed),
-            "closed_loop_fraction_of_raw": round(closed / raw_rate, 3),
+            "jsbsim_raw_steps_per_second": round(statistics.median(raws)),
+            "closed_loop_steps_per_second": round(statistics.median(rates)),
+            "closed_loop_fraction_of_raw": round(fraction, 3),
             "closed_loop_wall_fraction_in_jsbsim": round(statistics.median(inside), 3),
+            "closed_loop_wall_fraction_in_controller": round(controller_share, 3),
             "repeats": args.repeats, "statistic": "median"}
+
+
+def _controller_share(fly):
+    """Share of the wall time of fly() (a list of results rows) spent in SafetyController.decide."""
+    from testbed.safety import SafetyController
+
+    decide, spent = SafetyController.decide, [0.0]
+
+    def timed(self, *args):
+        t0 = time.perf_counter()
+        try:
+            return decide(self, *args)
+        finally:
+            spent[0] += time.perf_counter() - t0
+    SafetyController.decide = timed
+    try:
+        rows = fly()
+    finally:
+        SafetyController.decide = decide
+    return spent[0] / sum(r["wall_s"] for r in rows)
 
 
 def controller_case(args):

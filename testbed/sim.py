@@ -60,6 +60,7 @@ _POINT_SPEED_MARGIN_FPS = 200.0
 _INPUTS = ("fcs/alpha-cmd-deg", "fcs/bank-cmd-deg", "atmosphere/wind-north-fps", "atmosphere/wind-east-fps",
            "atmosphere/wind-down-fps")
 _CLEARANCE_FT = 1.0
+_get = jsbsim.FGPropertyNode.get_double_value  # unbound: map(_get, nodes) reads a node list fastest
 
 
 class Sample(NamedTuple):
@@ -318,7 +319,7 @@ class RLVSim:
     def read(self):
         """The current Sample, computed from JSBSim's properties."""
         (lat, lon, alt, vn, ve, vd, wn, we, wd, vt, alpha, bank, beta, nz, mach,
-         agl0, agl1, wow0, wow1, wow2, s3, s4, s5, s6, t) = [n.get_double_value() for n in self._nodes]
+         agl0, agl1, wow0, wow1, wow2, s3, s4, s5, s6, t) = map(_get, self._nodes)
         frame = self.frame
         x, y, _h = frame.position(lat, lon, alt)
         an, ae, ad = vn - wn, ve - we, vd - wd

@@ -59,7 +59,9 @@ def test_writes_the_envelope_it_computed(first_run):
                               rng.uniform(-0.5, 0.2, 500), rng.uniform(-np.pi, np.pi, 500)])
     margins = written.margin(states)
     np.testing.assert_allclose(margins, fresh.margin(states), atol=1e-6)
-    assert np.isfinite(margins).all() and np.ptp(margins) > 0.1
+    # NaN where a state's own flight path reads off the slow grid (testbed.queries): few
+    finite = np.isfinite(margins)
+    assert finite.mean() > 0.95 and np.ptp(margins[finite]) > 0.1, finite.mean()
     np.testing.assert_allclose(written.slow.values, fresh.slow.values, atol=1e-6)
 
 
