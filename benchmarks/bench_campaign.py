@@ -6,12 +6,14 @@ sum of the rows' wall_s).
     python benchmarks/bench_campaign.py [--json] [--runs N] [--repeats R] [--scenario FILE]
 
 The envelope is computed or loaded from the cache first and not timed (nor is its
-loading in each campaign); each timed campaign starts in a fresh folder, and its time
-runs from the start of flying to the last row, so it includes starting the worker
-processes and writing the store, the MCAP logs and the rerun recording, but not the
-report. Medians over the repeats. Targets: 2 workers at least 1.8 times the
-throughput of 1; at least 60 % of the wall time inside JSBSim. Prints one JSON object
-as its last line.
+loading in each campaign). Each timed campaign runs in a fresh interpreter, as
+`glideback campaign` does (so neither configuration inherits the other's warm state),
+into a fresh folder, and its time runs from the start of flying to the last row: it
+includes starting the worker processes (or, with 1 worker, warming up this process),
+opening the rerun recording and writing the store, the MCAP logs and the recording, but
+not the report. Also reported: the time to the first row (start-up). Medians over the
+repeats, 1 and 2 workers interleaved. Targets: 2 workers at least 1.8 times the
+throughput of 1; at least 60 % of the wall time inside JSBSim. Prints one JSON object as its last line.
 """
 
 import argparse
@@ -19,6 +21,7 @@ import json
 import os
 import re
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -32,7 +35,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TARGET_SPEEDUP, TARGET_JSBSIM = 1.8, 0.60
 
 
-def _scenario_copy(path, runs, folder):
+def scenario_copy(path, runs, folder):
     """The scenario text with [campaign] runs = runs, written into folder."""
     text = Path(path).read_text()
     if runs is not None:
@@ -45,23 +48,38 @@ def _scenario_copy(path, runs, folder):
 
 
 def _one(path, workers, folder):
+    """One campaign in a fresh interpreter (`_fly`): its figures."""
     out = Path(folder) / f"w{workers}-{time.monotonic_ns()}"
+    proc = subprocess.run([sys.executable, __file__, "--fly", str(path), str(out), str(workers)],
+                          capture_output=True, text=True)
+    if proc.returncode:
+        raise SystemExit(f"the campaign with {workers} worker(s) failed:\n{proc.stderr}")
+    return json.loads(proc.stdout.splitlines()[-1])
+
+
+def _fly(path, out, workers):
+    """Fly the campaign in this process and print its figures as JSON."""
     marks = {}
 
     def progress(line):  # the flying starts after the line announcing it (the envelope is loaded by then)
         if line.startswith("campaign "):
             marks["flying"] = time.perf_counter()
+        elif line.startswith("["):
+            marks.setdefault("first_row", time.perf_counter())
 
     run_campaign(path, out, workers=workers, report=False, progress=progress)
     elapsed = time.perf_counter() - marks["flying"]
-    with Store.open(out / FILENAME) as store:
+    with Store.open(Path(out) / FILENAME) as store:
         rows = store.rows()
     jsbsim, wall = sum(r["jsbsim_s"] for r in rows), sum(r["wall_s"] for r in rows)
-    return {"runs_per_s": len(rows) / elapsed, "elapsed_s": elapsed,
-            "jsbsim_of_worker_wall": jsbsim / (workers * elapsed), "jsbsim_of_run_wall": jsbsim / wall}
+    print(json.dumps({"runs_per_s": len(rows) / elapsed, "elapsed_s": elapsed,
+                      "first_row_s": marks["first_row"] - marks["flying"],
+                      "jsbsim_of_worker_wall": jsbsim / (workers * elapsed), "jsbsim_of_run_wall": jsbsim / wall}))
 
 
 def main():
+    if sys.argv[1:2] == ["--fly"]:
+        return _fly(sys.argv[2], sys.argv[3], int(sys.argv[4]))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print only the JSON line")
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "quickstart.toml"))
@@ -74,16 +92,18 @@ def main():
     result = {"benchmark": "campaign", "scenario": scn.name, "cpu_count": os.cpu_count(),
               "load_average_1min_before": os.getloadavg()[0], "repeats": args.repeats}
     with tempfile.TemporaryDirectory() as folder:
-        path = _scenario_copy(args.scenario, args.runs, folder)
+        path = scenario_copy(args.scenario, args.runs, folder)
         result["runs"] = scenario.load(path).raw["campaign"]["runs"]
-        for workers in (1, 2):
-            trials = []
-            for i in range(args.repeats):
+        runs = {1: [], 2: []}
+        for i in range(args.repeats):  # interleaved, so that a change in the machine's load hits both
+            for workers, trials in runs.items():
                 trials.append(_one(path, workers, folder))
                 say(f"{workers} worker(s), repeat {i + 1}: {trials[-1]}")
+        for workers, trials in runs.items():
             result[f"workers_{workers}"] = {
                 "runs_per_s": [round(t["runs_per_s"], 4) for t in trials],
                 "runs_per_s_median": statistics.median(t["runs_per_s"] for t in trials),
+                "first_row_s_median": statistics.median(t["first_row_s"] for t in trials),
                 "jsbsim_fraction_of_worker_wall_median": statistics.median(t["jsbsim_of_worker_wall"] for t in trials),
                 "jsbsim_fraction_of_run_wall_median": statistics.median(t["jsbsim_of_run_wall"] for t in trials)}
     speedup = result["workers_2"]["runs_per_s_median"] / result["workers_1"]["runs_per_s_median"]

@@ -21,17 +21,31 @@ a fresh process pool, or resubmitted to the cluster), and a run whose workers di
 MAX_ATTEMPTS attempts is stored as an "error" row (reason WORKER_LOST, the deaths in its
 traceback column) while the campaign goes on.
 
-Ctrl-C (or a crash) loses no finished run; `--resume` then flies only the missing
-indices into the same store, and refuses a store made from another scenario or another
-envelope. The rerun recording of a resumed campaign is continued in
-`campaign-resume-N.rrd` beside the first (open them together: `rerun OUT/*.rrd`).
+Ctrl-C or SIGTERM (or a crash) loses no finished run: `glideback campaign` stops flying,
+terminates its workers (each finalises the MCAP log of the run it was flying as
+`run-K.interrupted.mcap`), closes the rerun recording as `campaign.interrupted.rrd` and
+exits with 130 (SIGINT) or 143 (SIGTERM); a second signal of the same kind stops it at
+once. Storing a finished run (its row and its rerun entry) is never cut in half by
+either. `--resume` then flies only the missing indices into the same store, and refuses
+a store made from another scenario or another envelope.
+
+The rerun recording is written in files of 500 runs, `campaign.rrd`, `campaign-2.rrd`,
+..., and a resumed campaign continues it in the next one (open them together: `rerun
+OUT/*.rrd`).
+
+On a Dask cluster whose scheduler address is `tls://...`, the client's credentials come
+from the scenario's [cluster] tls_* keys, else from Dask's config
+(`distributed.comm.tls.ca-file`, `.client.cert`, `.client.key`, or the environment
+variables DASK_DISTRIBUTED__COMM__TLS__...), and are checked before connecting.
 """
 
+import contextlib
 import hashlib
 import math
 import os
 import shutil
 import signal
+import ssl
 import sys
 import tempfile
 import threading
@@ -53,6 +67,8 @@ from testbed.units import FPS_PER_KT
 ENVELOPE_FILE = "envelope.npz"
 RUNS_DIR = "runs"
 IN_FLIGHT_PER_WORKER = 2  # runs queued per worker: enough to keep it busy, few to cancel
+RERUN_RUNS_PER_FILE = 500  # runs per file of the rerun recording (see _Recording)
+STOP_GRACE_S = 2.0  # a worker told to stop between runs leaves within this (see _worker_sigterm)
 MAX_ATTEMPTS = 2  # attempts of a run whose worker dies, before it is stored as an error row
 WORKER_LOST = "worker died twice (killed by a signal or crashed)"
 TEST_KILL_ENV = "GLIDEBACK_TEST_KILL_RUN"  # test hook only: see _test_kill_armed
@@ -76,7 +92,8 @@ def code_version():
 @dataclass(frozen=True)
 class CampaignResult:
     """What a call flew: the folder, the runs stored in all (of `total`), the runs flown
-    now, the landed runs stored, and whether it stopped before the end (Ctrl-C or max_runs)."""
+    now, the landed runs stored, whether it stopped before the end (a signal or max_runs),
+    and the signal that stopped it (signal.SIGINT or SIGTERM; 0 for none)."""
 
     out_dir: Path
     stored: int
@@ -84,6 +101,12 @@ class CampaignResult:
     flown: int
     landed: int
     interrupted: bool
+    stop_signal: int = 0
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread (see _stop_signals): a campaign, or a worker's
+    run, stops as it does on Ctrl-C."""
 
 
 def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resume=False,
@@ -105,6 +128,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     previous = _check_out_dir(out_dir, scenario_path, sha, resume)
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: expected at least 1")
+    security = dask_security(scheduler, scn) if scheduler is not None else None
 
     from testbed import envelope as envelope_mod
     problem = envelope_mod.Problem.from_scenario(scn)
@@ -151,27 +175,37 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
         landed = sum(1 for r in store.rows() if r["landed"])
         progress(f"campaign {scn.name!r}: {total} runs, {len(done)} stored, flying {len(todo)} into {out_dir}")
         bar = _Progress(total, len(done), landed, progress)
-        rerun_log = _open_rerun(out_dir, scn, env) if scn.raw["logging"]["rerun"] and todo else None
-        interrupted = False
+        local = scheduler is None and (workers or os.cpu_count() or 1) > 1 and len(todo) > 1
+        pool, rerun_log, stop_signal = None, None, 0
         try:
-            def finished(row, record):
-                store.add(row)
-                if rerun_log is not None and record is not None:
-                    rerun_log.add(record)
-                bar.update(row)
+            try:
+                if local:  # the workers start up while this process opens the rerun recording
+                    pool = _Pool(workers or os.cpu_count(), scn, env, env_path, out_dir, todo, progress)
+                if scn.raw["logging"]["rerun"] and todo:
+                    rerun_log = _Recording(out_dir, scn, env)
 
-            if scheduler is not None:
-                _fly_dask(scheduler, scn, env, env_path, out_dir, todo, finished, progress)
-            elif (workers or os.cpu_count() or 1) == 1 or len(todo) <= 1:
-                _fly_serial(scn, env, env_path, out_dir, todo, finished)
-            else:
-                _fly_processes(workers or os.cpu_count(), scn, env, env_path, out_dir, todo, finished, progress)
+                def finished(row, record):
+                    with _atomic():  # a signal waits until the row and its rerun entry are both stored
+                        store.add(row)
+                        if rerun_log is not None and record is not None:
+                            rerun_log.add(record)
+                        bar.update(row)
+
+                if scheduler is not None:
+                    _fly_dask(scheduler, security, scn, env, env_path, out_dir, todo, finished, progress)
+                elif pool is None:
+                    _fly_serial(scn, env, env_path, out_dir, todo, finished)
+                else:
+                    pool.fly(finished)
+            finally:
+                if pool is not None:
+                    pool.close()
         except KeyboardInterrupt as exc:
-            interrupted = True
+            stop_signal = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
             if rerun_log is not None:
                 rerun_log.close(error=exc)
-            progress(f"interrupted: {bar.stored} of {total} runs stored in {store.path}; "
-                     f"`glideback campaign {scenario_path} --out {out_dir} --resume` flies the rest")
+            progress(f"interrupted by {signal.Signals(stop_signal).name}: {bar.stored} of {total} runs stored in "
+                     f"{store.path}; `glideback campaign {scenario_path} --out {out_dir} --resume` flies the rest")
         except BaseException as exc:
             if rerun_log is not None:
                 rerun_log.close(error=exc)
@@ -186,7 +220,8 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     if report and complete:
         from testbed.report import write_report
         write_report(out_dir, csv=True, progress=progress)
-    return CampaignResult(out_dir, stored, total, bar.flown, bar.landed, interrupted or not complete)
+    return CampaignResult(out_dir, stored, total, bar.flown, bar.landed, bool(stop_signal) or not complete,
+                          stop_signal)
 
 
 def _check_out_dir(out_dir, scenario_path, sha, resume):
@@ -214,15 +249,35 @@ def _check_out_dir(out_dir, scenario_path, sha, resume):
     return previous
 
 
-def _open_rerun(out_dir, scn, env):
-    from testbed.report import envelope_profile_strips
-    from testbed.rerunlog import RerunCampaignLog
-    path, n = out_dir / "campaign.rrd", 0
-    while path.exists() or path.with_name(f"{path.stem}.interrupted.rrd").exists():
-        n += 1
-        path = out_dir / f"campaign-resume-{n}.rrd"
-    return RerunCampaignLog(path, runway_box_ft=scn.raw["touchdown"]["half_length_ft"],
-                            envelope_slice=envelope_profile_strips(env, scn.raw["flight_domain"]))
+class _Recording:
+    """The campaign's rerun recording, in files of at most RERUN_RUNS_PER_FILE runs:
+    campaign.rrd, then campaign-2.rrd, campaign-3.rrd, ... (a resumed campaign goes on
+    with the next free number). rerun's SDK keeps memory for much of what one file was
+    sent until it is closed (rerun-sdk 0.41; rerun issue 12623), so one file for a long
+    campaign would make this process grow without bound."""
+
+    def __init__(self, out_dir, scn, env):
+        from testbed.report import envelope_profile_strips
+        self.out_dir, self.box_ft = out_dir, scn.raw["touchdown"]["half_length_ft"]
+        self.strips = envelope_profile_strips(env, scn.raw["flight_domain"])
+        self.log = self._open()
+
+    def _open(self):
+        from testbed.rerunlog import RerunCampaignLog
+        path, n = self.out_dir / "campaign.rrd", 1
+        while path.exists() or path.with_name(f"{path.stem}.interrupted.rrd").exists():
+            n += 1
+            path = self.out_dir / f"campaign-{n}.rrd"
+        return RerunCampaignLog(path, runway_box_ft=self.box_ft, envelope_slice=self.strips)
+
+    def add(self, record):
+        if len(self.log.runs) >= RERUN_RUNS_PER_FILE:
+            self.log.close()
+            self.log = self._open()
+        self.log.add(record)
+
+    def close(self, error=None):
+        self.log.close(error=error)
 
 
 # Flying ----------------------------------------------------------------------------------------
@@ -245,98 +300,171 @@ _WORKER = {}
 
 def _init_worker(scn, env_path, out_dir, tracks):
     """Process-pool initializer: one thread for numba and OpenMP (set before numba is first
-    imported in this process), Ctrl-C left to the parent, the envelope loaded once, and
-    this worker's track file (the run it flies) cleared."""
+    imported in this process), Ctrl-C left to the parent, SIGTERM finalising the run in
+    flight (_worker_sigterm), the envelope loaded once, and this worker's track file (the
+    run it flies) cleared."""
     os.environ["NUMBA_NUM_THREADS"] = "1"
     os.environ["OMP_NUM_THREADS"] = "1"
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _worker_sigterm)
     track = Path(tracks, str(os.getpid()))
     track.write_text("")  # a reused pid must not inherit a dead worker's run
     from testbed import envelope as envelope_mod
-    _WORKER.update(scn=scn, env=envelope_mod.load(env_path), env_path=env_path, out_dir=out_dir, track=track)
+    _WORKER.update(scn=scn, env=envelope_mod.load(env_path), env_path=env_path, out_dir=out_dir, track=track,
+                   flying=False, stop=0, grace_over=False)
+
+
+def _worker_sigterm(signum, _frame):
+    """In a worker: SIGTERM in a run raises Terminated through it, so that its MCAP log is
+    finalised as run-K.interrupted.mcap, and the worker then dies of it. Out of a run it
+    marks the worker to die when it is next given one, or STOP_GRACE_S later: it may be
+    sending a result, and a worker killed half-way through that leaves the pool's result
+    pipe holding half a message, on which the parent's executor blocks for ever (while a
+    send that nobody reads any more never ends). An idle worker leaves when the pool
+    shuts down."""
+    if _WORKER.get("flying"):
+        _WORKER["flying"] = False  # a second SIGTERM, while the log is finalised, is not raised again
+        raise Terminated("SIGTERM: the campaign's worker pool was stopped")
+    if _WORKER.get("grace_over"):
+        _die(signum)
+    if not _WORKER.get("stop"):
+        _WORKER["stop"] = signum
+        timer = threading.Timer(STOP_GRACE_S, _end_grace, (signum,))
+        timer.daemon = True  # a worker leaving with the pool does not wait for it
+        timer.start()
+
+
+def _end_grace(signum):
+    """Timer thread: the worker has not left; the signal again, to the main thread (the
+    only one that may reset a handler, and the one blocked in a send), now to die of it."""
+    _WORKER["grace_over"] = True
+    signal.pthread_kill(threading.main_thread().ident, signum)
+
+
+def _die(signum):
+    """End this process by `signum` with its default action (the parent reads the signal
+    from the exit code)."""
+    signal.signal(signum, signal.SIG_DFL)
+    os.kill(os.getpid(), signum)
 
 
 def _worker_fly(k):
     w = _WORKER
-    w["track"].write_text(str(k))  # read by the parent only if this process dies
-    doomed = _test_kill_armed(k, w["out_dir"])
-    result = _fly_one(w["scn"], w["env"], w["env_path"], w["out_dir"], k, w["scn"].raw["logging"]["rerun"])
+    if w.get("stop"):  # before the track names run k: the pool is going down, k is not to blame
+        _die(w["stop"])
+    try:
+        w["flying"] = True
+        w["track"].write_text(str(k))  # read by the parent only if this process dies
+        doomed = _test_kill_armed(k, w["out_dir"])
+        result = _fly_one(w["scn"], w["env"], w["env_path"], w["out_dir"], k, w["scn"].raw["logging"]["rerun"])
+        w["flying"] = False
+    except Terminated:  # the log is finalised by now: die of the signal, as the pool expects
+        _die(signal.SIGTERM)
     if doomed:
         _sigkill()
     return result
 
 
-def _fly_processes(workers, scn, env, env_path, out_dir, todo, finished, progress):
-    """Fly `todo` in local worker processes. A worker that dies breaks the pool: the runs
-    in flight are flown again in a new pool, each death counted against the run the dead
-    worker was flying (from its track file); a run at MAX_ATTEMPTS deaths is stored as an
-    error row."""
-    workers = min(workers, len(todo))
-    queue, deaths = list(reversed(todo)), {}
-    with tempfile.TemporaryDirectory(prefix="glideback-pool-") as tracks:
-        while queue:
-            broken = _pool_pass(workers, scn, env_path, out_dir, Path(tracks), queue, finished)
+class _Pool:
+    """Local worker processes flying `todo` (spawned, started at construction so that they
+    start up while the parent opens its logs). `fly(finished)` flies every run; a worker
+    that dies breaks the pool: the runs in flight are flown again in a new pool, each death
+    counted against the run the dead worker was flying (from its track file), and a run at
+    MAX_ATTEMPTS deaths is stored as an error row. `close()` stops: the workers of runs
+    still in flight are terminated (SIGTERM) and joined."""
+
+    def __init__(self, workers, scn, env, env_path, out_dir, todo, progress):
+        self.workers, self.scn, self.env, self.progress = min(workers, len(todo)), scn, env, progress
+        self.initargs = (scn, env_path, out_dir)
+        self.queue, self.deaths = list(reversed(todo)), {}
+        self.pool, self.pending = None, {}
+        self.tracks = tempfile.TemporaryDirectory(prefix="glideback-pool-")
+        try:
+            self._start()
+        except BaseException:
+            self.close()
+            raise
+
+    def _start(self):
+        self.pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"),
+                                        initializer=_init_worker, initargs=(*self.initargs, self.tracks.name))
+        self._fill()
+
+    def _fill(self):
+        while self.queue and len(self.pending) < IN_FLIGHT_PER_WORKER * self.workers:
+            future = self.pool.submit(_worker_fly, self.queue[-1])
+            self.pending[future] = self.queue.pop()
+
+    def fly(self, finished):
+        while True:
+            broken = self._drain(finished)
             if broken is None:
                 return
             in_flight, dead, stored, shutdown_s = broken
             blamed = {k: how for k, how in dead.items() if k in in_flight}
             if not blamed and not stored:
-                raise RuntimeError(f"worker processes died before flying any run (runs {sorted(in_flight)} in flight); "
+                raise RuntimeError(f"worker processes died before flying any run (runs {in_flight} in flight); "
                                    "the finished runs are stored, and --resume with --workers 1 flies the rest in "
                                    "this process")
             for k, how in blamed.items():
-                deaths.setdefault(k, []).append(how)
+                self.deaths.setdefault(k, []).append(how)
             retry = []
-            for k in sorted(in_flight):
-                if len(deaths.get(k, ())) >= MAX_ATTEMPTS:
-                    finished(_lost_row(scn, env, k, _death_story(k, deaths[k], "process pool")), None)
+            for k in in_flight:
+                if len(self.deaths.get(k, ())) >= MAX_ATTEMPTS:
+                    finished(_lost_row(self.scn, self.env, k, _death_story(k, self.deaths[k], "process pool")), None)
                 else:
                     retry.append(k)
-            queue.extend(reversed(retry))
+            self.queue.extend(reversed(retry))
             how = "; ".join(f"run {k}: {how}" for k, how in sorted(blamed.items())) or "between runs"
-            progress(f"a worker process died ({how}); pool shut down in {shutdown_s:.2f} s, "
-                     f"runs {retry} flown again in a new pool")
+            self.progress(f"a worker process died ({how}); pool shut down in {shutdown_s:.2f} s, "
+                          f"runs {retry} flown again in a new pool")
+            if not self.queue:
+                return
+            self._start()
 
-
-def _pool_pass(workers, scn, env_path, out_dir, tracks, queue, finished):
-    """Fly runs popped from `queue` in one process pool. -> None when every run is stored,
-    or, when the pool breaks: (runs in flight, {run a dead worker was flying: how it
-    died}, runs stored by this pool, seconds to shut the broken pool down)."""
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                               initializer=_init_worker, initargs=(scn, env_path, out_dir, tracks))
-    pending, stored = {}, 0
-    try:
+    def _drain(self, finished):
+        """Store the results of this pool's runs as they come, refilling it from the queue.
+        -> None when every run is stored, or, when the pool breaks: (runs in flight, {run a
+        dead worker was flying: how it died}, runs stored by this pool, seconds to shut the
+        broken pool down)."""
+        stored = 0
         try:
-            while queue or pending:
-                while queue and len(pending) < IN_FLIGHT_PER_WORKER * workers:
-                    future = pool.submit(_worker_fly, queue[-1])
-                    pending[future] = queue.pop()
-                ready, _ = wait(pending, return_when=FIRST_COMPLETED)
+            while self.pending:
+                ready, _ = wait(self.pending, return_when=FIRST_COMPLETED)
                 broken = False
                 for future in ready:
                     if isinstance(future.exception(), BrokenProcessPool):
                         broken = True
                         continue
                     result = future.result()  # any other exception (e.g. InputError) stops the campaign
-                    del pending[future]
+                    del self.pending[future]
                     finished(*result)
                     stored += 1
                 if broken:
                     raise BrokenProcessPool
+                self._fill()
         except BrokenProcessPool:
             t0 = time.monotonic()
-            processes = list(pool._processes.values())  # the pool forgets them at shutdown
-            pool.shutdown(wait=True)  # joins every worker: the exit codes are final
-            return sorted(pending.values()), _dead_runs(processes, tracks), stored, time.monotonic() - t0
-    except BaseException:
-        for future in pending:
-            future.cancel()
-        for process in list((getattr(pool, "_processes", None) or {}).values()):  # runs in flight are abandoned
-            process.terminate()
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
-    return None
+            processes = list(self.pool._processes.values())  # the pool forgets them at shutdown
+            self.pool.shutdown(wait=True)  # joins every worker: the exit codes are final
+            in_flight = sorted(self.pending.values())
+            self.pool, self.pending = None, {}
+            return in_flight, _dead_runs(processes, self.tracks.name), stored, time.monotonic() - t0
+        self.pool.shutdown(wait=True)
+        self.pool = None
+        return None
+
+    def close(self):
+        """Stop: runs not started are cancelled, workers in a run are terminated (SIGTERM:
+        each finalises its run's log and dies), idle ones leave as the pool shuts down."""
+        if self.pool is not None:
+            for future in self.pending:
+                future.cancel()
+            for process in list((getattr(self.pool, "_processes", None) or {}).values()):  # runs in flight are abandoned
+                process.terminate()
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool, self.pending = None, {}
+        self.tracks.cleanup()
 
 
 def _dead_runs(processes, tracks):
@@ -435,11 +563,11 @@ def _dask_fly(scn, env_bytes, env_sha, out_dir, k):
     return result
 
 
-def _fly_dask(address, scn, env, env_path, out_dir, todo, finished, progress):
-    """Fly `todo` on a Dask cluster. The scheduler itself moves the runs of a lost worker
-    to the others, and gives up on one (KilledWorker) after its workers died
-    `distributed.scheduler.allowed-failures` + 1 times (default 3 + 1; Dask blames every
-    run sent to a dying worker, not only the one it was flying). A run given up on, or
+def _fly_dask(address, security, scn, env, env_path, out_dir, todo, finished, progress):
+    """Fly `todo` on a Dask cluster (`security`: dask_security's). The scheduler itself
+    moves the runs of a lost worker to the others, and gives up on one (KilledWorker)
+    after its workers died `distributed.scheduler.allowed-failures` + 1 times (default
+    3 + 1; Dask blames every run sent to a dying worker, not only the one it was flying). A run given up on, or
     whose future was cancelled, is submitted again, and stored as an error row at
     MAX_ATTEMPTS losses."""
     try:
@@ -447,9 +575,10 @@ def _fly_dask(address, scn, env, env_path, out_dir, todo, finished, progress):
     except ImportError:
         raise InputError("--scheduler needs Dask: python -m pip install 'dask[distributed]'") from None
     try:
-        client = Client(address, timeout="30s")
+        client = Client(address, timeout="30s", security=security)
     except (OSError, TimeoutError) as exc:
-        raise InputError(f"--scheduler {address}: cannot reach the Dask scheduler ({exc})") from None
+        hint = " (a TLS handshake refused: are the credentials those of the cluster?)" if security else ""
+        raise InputError(f"--scheduler {address}: cannot reach the Dask scheduler ({exc}){hint}") from None
     with client:
         data = env_path.read_bytes()
         # a task, not scattered data: the scheduler recomputes it if every worker holding it dies
@@ -483,6 +612,64 @@ def _fly_dask(address, scn, env, env_path, out_dir, todo, finished, progress):
         except BaseException:
             client.cancel(list(futures.futures))
             raise
+
+
+# Dask config keys of the client's TLS credentials, by [cluster] key of the scenario
+TLS_CONFIG = {"tls_ca_file": "distributed.comm.tls.ca-file", "tls_cert_file": "distributed.comm.tls.client.cert",
+              "tls_key_file": "distributed.comm.tls.client.key"}
+_SECURITY_FIELD = {"tls_ca_file": "tls_ca_file", "tls_cert_file": "tls_client_cert", "tls_key_file": "tls_client_key"}
+
+
+def dask_security(address, scn):
+    """The distributed.Security of the client for the scheduler `address`: None for a
+    plain address; for tls://, the scenario's [cluster] tls_* files where given, the rest
+    from Dask's config (which reads DASK_DISTRIBUTED__COMM__TLS__CA_FILE,
+    ..._CLIENT__CERT and ..._CLIENT__KEY from the environment), encryption required.
+    Raises InputError, naming the key, for credentials that are missing or do not load,
+    or given for an address that is not tls://."""
+    try:
+        import dask
+        from distributed.security import Security
+    except ImportError:
+        raise InputError("--scheduler needs Dask: python -m pip install 'dask[distributed]'") from None
+    tls = address.startswith("tls://")
+    if scn.tls_files and not tls:
+        raise InputError(f"{scn.source}: [cluster] {', '.join(scn.tls_files)}: TLS credentials given, but "
+                         f"--scheduler {address} is not a tls:// address (expected tls://HOST:PORT)")
+    if not tls:
+        return None
+    files, where = {}, {}
+    for key, config in TLS_CONFIG.items():
+        if key in scn.tls_files:
+            files[key], where[key] = scn.tls_files[key], f"{scn.source}: [cluster] {key}"
+        elif dask.config.get(config, None):
+            files[key], where[key] = str(dask.config.get(config)), f"Dask config {config}"
+    missing = [k for k in ("tls_ca_file", "tls_cert_file") if k not in files]
+    if missing:
+        raise InputError(f"--scheduler {address}: no TLS {' or '.join(missing)} for the client: set "
+                         + " and ".join(f"[cluster] {k} in {scn.source}" for k in missing)
+                         + ", or Dask's " + " and ".join(TLS_CONFIG[k] for k in missing) + " (environment "
+                         + " and ".join(_env_name(TLS_CONFIG[k]) for k in missing) + ")")
+    for key, f in files.items():
+        if not Path(f).is_file():
+            raise InputError(f"{where[key]}: file {f!r} not found (expected a PEM file)")
+    context = ssl.create_default_context(ssl.Purpose.SERVER_AUTH)
+    try:
+        context.load_verify_locations(cafile=files["tls_ca_file"])
+    except (ssl.SSLError, ValueError) as exc:
+        raise InputError(f"{where['tls_ca_file']}: {files['tls_ca_file']}: not a PEM certificate ({exc})") from None
+    try:
+        context.load_cert_chain(files["tls_cert_file"], files.get("tls_key_file"))
+    except (ssl.SSLError, ValueError) as exc:
+        keys = " and ".join(where[k] for k in ("tls_cert_file", "tls_key_file") if k in where)
+        raise InputError(f"{keys}: the client certificate does not load ({exc}; expected a PEM certificate and "
+                         "its private key, in the one file or in tls_key_file)") from None
+    return Security(require_encryption=True, **{_SECURITY_FIELD[k]: f for k, f in files.items()})
+
+
+def _env_name(config):
+    """The environment variable Dask reads for a config key."""
+    return "DASK_" + "__".join(part.upper().replace("-", "_") for part in config.split("."))
 
 
 class _Progress:
@@ -527,12 +714,63 @@ def _stderr(line):
     print(line, file=sys.stderr, flush=True)
 
 
+_STOP = {"atomic": False, "pending": 0}
+
+
+def _on_stop_signal(signum, _frame):
+    signal.signal(signum, signal.SIG_DFL)  # a second signal of the same kind stops at once
+    if _STOP["atomic"]:
+        _STOP["pending"] = signum
+    else:
+        _raise_stop(signum)
+
+
+def _raise_stop(signum):
+    if signum == signal.SIGTERM:
+        raise Terminated("SIGTERM")
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _atomic():
+    """A block that a signal handled by _stop_signals does not cut short: the signal's
+    exception is raised when the block ends."""
+    _STOP["atomic"] = True
+    try:
+        yield
+    finally:
+        _STOP["atomic"] = False
+    if _STOP["pending"]:
+        signum, _STOP["pending"] = _STOP["pending"], 0
+        _raise_stop(signum)
+
+
+@contextlib.contextmanager
+def _stop_signals():
+    """While inside: SIGINT raises KeyboardInterrupt and SIGTERM raises Terminated in the
+    main thread (outside _atomic blocks), once each; the previous handlers come back after."""
+    previous = {sig: signal.signal(sig, _on_stop_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def cli(args):
-    """`glideback campaign`: exit 0 when every run is stored (the summary on stdout), 130
-    when interrupted."""
-    result = run_campaign(args.scenario, args.out, workers=args.workers, scheduler=args.scheduler,
-                          resume=args.resume)
+    """`glideback campaign`: exit 0 when every run is stored (the summary on stdout),
+    128 + the signal (130 for SIGINT, 143 for SIGTERM) when stopped by one."""
+    with _stop_signals():
+        try:
+            result = run_campaign(args.scenario, args.out, workers=args.workers, scheduler=args.scheduler,
+                                  resume=args.resume)
+        except KeyboardInterrupt as exc:  # before the flying began, or in the report after it
+            sig = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+            _stderr(f"glideback campaign: stopped by {sig.name} before its runs were flown or while writing its "
+                    "report; the rows stored are kept (--resume flies any missing run, `glideback report DIR` "
+                    "rebuilds the report)")
+            return 128 + sig
     if result.interrupted:
-        return 130
+        return 128 + (result.stop_signal or signal.SIGINT)
     print((result.out_dir / "summary.md").read_text(encoding="utf-8"))
     return 0

@@ -10,7 +10,7 @@ then converts everything to the project's internal units (ft, s, rad) once, here
 import math
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from testbed.constraints import Cones, FlightDomain, TouchdownLimits
@@ -154,6 +154,11 @@ SCHEMA = {
         "rerun": Key("bool", True, (), "write the campaign's rerun recording (every run)"),
         "every_steps": Key("int", 1, (1, 100000), "log every this many guidance steps"),
     },
+    "cluster": {
+        "tls_ca_file": Key("str", "", (), "Dask over TLS (--scheduler tls://...): the PEM certificate of the authority that signed the scheduler's and workers' certificates, absolute or relative to the scenario file; empty: Dask's own config (distributed.comm.tls.ca-file)"),
+        "tls_cert_file": Key("str", "", (), "Dask over TLS: this client's PEM certificate (it may hold the key too); empty: distributed.comm.tls.client.cert"),
+        "tls_key_file": Key("str", "", (), "Dask over TLS: this client's PEM private key, when not in tls_cert_file; empty: distributed.comm.tls.client.key"),
+    },
     "cones": {
         "sink_s": _f(5.0, 0.01, 1000.0, "sink-rate cone: sink <= max_sink + h / sink_s, so the allowed sink grows by 1 ft/s for every sink_s ft of height"),
         "speed_ft_per_kt": _f(50.0, 0.01, 100000.0, "speed cone: V <= max touchdown speed + h / speed_ft_per_kt"),
@@ -180,6 +185,7 @@ class Scenario:
     cones: Cones
     envelope: dict
     raw: dict
+    tls_files: dict = field(default_factory=dict)  # [cluster] keys given, as absolute paths
 
 
 def _check_value(path, where, key, spec, value):
@@ -280,6 +286,29 @@ def _resolve_wind(path, profile):
     return str(csv.resolve())
 
 
+TLS_KEYS = ("tls_ca_file", "tls_cert_file", "tls_key_file")
+
+
+def _resolve_tls(path, cluster):
+    """{[cluster] key: absolute path} of the TLS files the scenario names (only the keys
+    given); InputError for a missing file, or a key file or a CA without its certificate."""
+    files = {}
+    for key in TLS_KEYS:
+        if not cluster[key]:
+            continue
+        f = Path(cluster[key]) if Path(cluster[key]).is_absolute() else path.parent / cluster[key]
+        if not f.is_file():
+            raise InputError(f"{path}: [cluster] {key}: file {str(f)!r} not found (expected a PEM file, "
+                             "absolute or relative to the scenario file)")
+        files[key] = str(f.resolve())
+    missing = [k for k in ("tls_ca_file", "tls_cert_file") if k not in files]
+    if files and missing:
+        raise InputError(f"{path}: [cluster] {' and '.join(missing)}: missing (a TLS client needs the "
+                         "authority's certificate tls_ca_file and its own certificate tls_cert_file, given "
+                         f"together with {', '.join(sorted(files))})")
+    return files
+
+
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,99}")
 
 
@@ -348,4 +377,4 @@ def load(path):
         runway=Runway(r["latitude_deg"], r["longitude_deg"], r["elevation_ft"], r["heading_deg"]),
         wind_profile=_resolve_wind(path, v["wind"]["profile"]),
         wind_bound_sigmas=v["wind"]["bound_sigmas"], domain=domain, touchdown=touchdown,
-        cones=cones, envelope=dict(v["envelope"]), raw=v)
+        cones=cones, envelope=dict(v["envelope"]), raw=v, tls_files=_resolve_tls(path, v["cluster"]))

@@ -1,6 +1,7 @@
 """Campaigns fly real JSBSim runs through fly_run: serial, two worker processes and a Dask
 LocalCluster give the same rows; an interrupted campaign (stopped part way, or Ctrl-C)
-resumes to exactly one row per run, identical to an uninterrupted one; a worker killed
+resumes to exactly one row per run, identical to an uninterrupted one, and SIGTERM stops
+a campaign as Ctrl-C does, leaving valid logs and no process behind; a worker killed
 (SIGKILL) in a run costs that run one attempt, and a run whose workers die twice is an
 error row while the campaign goes on; bad scenarios and folders are refused before
 anything is written.
@@ -9,6 +10,7 @@ The scenario is small on purpose: a coarse envelope over a low domain and short
 straight-in approaches from the box, controller off (this tests the machinery, not the
 envelope's verdicts)."""
 
+import contextlib
 import os
 import signal
 import sqlite3
@@ -19,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from testbed import scenario
+from testbed import campaign, scenario
 from testbed.campaign import TEST_KILL_ENV, WORKER_LOST, run_campaign
 from testbed.cli import main
 from testbed.errors import InputError
@@ -106,10 +108,22 @@ def test_serial_campaign_stores_every_run_once_and_reports(setup):
         assert store.campaign()["scenario_text"] == SCENARIO
 
 
-def test_two_processes_and_dask_give_the_serial_rows(setup, cache):
+def _recorded_runs(path):
+    """The run indices in a rerun recording file (entities runs/K/...)."""
+    from rerun.chunk import RrdReader
+    return {int(chunk.entity_path.split("/")[2]) for chunk in RrdReader(path).stream()
+            if chunk.entity_path.startswith("/runs/")}
+
+
+def test_two_processes_and_dask_give_the_serial_rows(setup, cache, monkeypatch):
     path, root, rows, _ = setup
+    monkeypatch.setattr(campaign, "RERUN_RUNS_PER_FILE", 15)  # the recording in files of 15 runs
     run_campaign(path, root / "pool", workers=2, report=False, **QUIET)
     assert _flight_rows(root / "pool") == rows
+    files = sorted((root / "pool").glob("*.rrd"))
+    assert [f.name for f in files] == ["campaign-2.rrd", "campaign-3.rrd", "campaign.rrd"]
+    recorded = [_recorded_runs(f) for f in files]
+    assert sorted(map(len, recorded)) == [10, 15, 15] and set().union(*recorded) == set(range(RUNS))
     from distributed import LocalCluster
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         run_campaign(path, root / "dask", scheduler=cluster.scheduler_address, report=False, **QUIET)
@@ -132,31 +146,188 @@ def test_stopped_part_way_then_resumed(setup, cache):
     assert again.flown == 0 and _flight_rows(out) == rows
 
 
-def test_ctrl_c_keeps_finished_runs_and_resume_flies_the_rest(setup, cache):
-    path, root, rows, _ = setup
-    out = root / "ctrl-c"
+def _start_interrupting(path, out, workers, group=False):
+    """A real `glideback campaign` subprocess, once it has stored 2 rows (its own session
+    when `group`, so that a signal can go to all its processes)."""
     env = {**os.environ, "NUMBA_NUM_THREADS": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "testbed.cli", "campaign", str(path), "--out", str(out),
-                             "--workers", "2"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                             "--workers", str(workers)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, start_new_session=group)
     stored, deadline = 0, time.monotonic() + 120
     while stored < 2 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
         try:
-            stored = sqlite3.connect(out / FILENAME).execute("SELECT count(*) FROM runs").fetchone()[0]
-        except sqlite3.OperationalError:  # not created yet
+            with contextlib.closing(sqlite3.connect(f"file:{out / FILENAME}?mode=ro", uri=True)) as db:
+                stored = db.execute("SELECT count(*) FROM runs").fetchone()[0]
+        except sqlite3.OperationalError:  # not created yet (read-only: the poll must not create it)
             pass
-    proc.send_signal(signal.SIGINT)
+    assert proc.poll() is None, proc.communicate()[1]
+    return proc
+
+
+def _check_interrupted(out, rows, proc, status, name):
+    """The stopped campaign's exit status and message, its finished rows (whole and right)
+    and its recording; -> the rows kept."""
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    assert "interrupted" in err and "--resume" in err
+    assert proc.returncode == status, err
+    assert f"interrupted by {name}" in err and "--resume" in err and "Traceback" not in err, err
     kept = _flight_rows(out)
     assert 2 <= len(kept) < RUNS
-    assert kept == [rows[r["run_index"]] for r in kept]  # finished rows are whole and right
-    assert (out / "campaign.interrupted.rrd").is_file()
+    assert kept == [rows[r["run_index"]] for r in kept]
+    assert (out / "campaign.interrupted.rrd").is_file() and not (out / "campaign.rrd.part").exists()
+    return kept
+
+
+def _resume_gives_the_serial_rows(path, out, rows, kept):
     result = run_campaign(path, out, workers=1, resume=True, report=False, **QUIET)
     assert result.flown == RUNS - len(kept)
     assert _flight_rows(out) == rows
-    assert (out / "campaign-resume-1.rrd").is_file()
+    assert (out / "campaign-2.rrd").is_file()
+
+
+def test_ctrl_c_keeps_finished_runs_and_resume_flies_the_rest(setup, cache):
+    path, root, rows, _ = setup
+    out = root / "ctrl-c"
+    proc = _start_interrupting(path, out, workers=2)
+    proc.send_signal(signal.SIGINT)
+    kept = _check_interrupted(out, rows, proc, 130, "SIGINT")
+    _resume_gives_the_serial_rows(path, out, rows, kept)
+
+
+def _descendants(pid):
+    """The pids of the living processes descending from `pid` (from /proc)."""
+    children = {}
+    for entry in Path("/proc").iterdir():
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split() if entry.name.isdigit() else None
+        except OSError:  # gone meanwhile
+            continue
+        if fields and fields[0] != "Z":
+            children.setdefault(int(fields[1]), []).append(int(entry.name))
+    found, todo = [], [pid]
+    while todo:
+        kids = children.get(todo.pop(), [])
+        found += kids
+        todo += kids
+    return found
+
+
+def _alive(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _readable(path):
+    """The MCAP file's messages, read with the mcap package's reader, CRCs checked."""
+    from mcap.reader import make_reader
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        return sum(1 for _ in reader.iter_messages()), {m.name for m in reader.iter_metadata()}
+
+
+@pytest.mark.parametrize("workers, group", [(1, False), (2, False), (2, True)],
+                         ids=["in-process", "pool", "pool-process-group"])
+def test_sigterm_stops_like_ctrl_c_and_leaves_no_process(setup, cache, workers, group, tmp_path):
+    """SIGTERM to the campaign (or to its whole process group, as a service manager sends
+    it): exit 143, finished rows kept, every log of an unfinished run closed valid (or
+    recoverable), no process left behind, and --resume completes it."""
+    from testbed.mcaplog import INTERRUPTED_METADATA_NAME
+    from testbed.recover import recover
+    path, root, rows, _ = setup
+    out = root / f"sigterm-{workers}-{group}"
+    proc = _start_interrupting(path, out, workers, group)
+    family = _descendants(proc.pid)
+    assert len(family) >= (workers if workers > 1 else 0)  # the pool's workers (and its resource tracker)
+    if group:
+        os.killpg(proc.pid, signal.SIGTERM)
+    else:
+        proc.send_signal(signal.SIGTERM)
+    kept = _check_interrupted(out, rows, proc, 143, "SIGTERM")
+    deadline = time.monotonic() + 10
+    while any(map(_alive, family)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [pid for pid in family if _alive(pid)], "processes of the stopped campaign survive"
+    stored = {r["run_index"] for r in kept}
+    logs = {p.name: p for p in (out / "runs").iterdir()}
+    assert {f"run-{k}.mcap" for k in stored} <= set(logs)
+    # Runs not stored: a log finished just before the stop (its row not stored yet), or
+    # one finalised as interrupted (rows up to the stop, maybe none yet), or one cut while
+    # it was being finalised (recoverable).
+    unfinished = {n: p for n, p in logs.items() if n not in {f"run-{k}.mcap" for k in stored}}
+    for name, log in unfinished.items():
+        if name.endswith(".mcap.part"):
+            _readable(recover(log, tmp_path / f"{name}.recovered.mcap").out)
+        else:
+            _messages, metadata = _readable(log)
+            assert name.endswith(".mcap") and name.endswith(".interrupted.mcap") == (
+                INTERRUPTED_METADATA_NAME in metadata), name
+    for k in stored:
+        assert _readable(logs[f"run-{k}.mcap"])[0] > 0
+    _resume_gives_the_serial_rows(path, out, rows, kept)
+    assert not list((out / "runs").glob("*.interrupted.mcap")) and not list((out / "runs").glob("*.part"))
+
+
+def _fly_in_a_worker(scn, env_path, out, tracks, k):
+    """What a pool worker does with run k (a spawned process's target)."""
+    campaign._init_worker(scn, env_path, out, tracks)
+    campaign._worker_fly(k)
+
+
+def test_a_worker_stopped_by_sigterm_in_a_run_finalises_its_log(setup, cache, tmp_path):
+    """SIGTERM to a pool worker in the middle of a run (slow: guidance at 1000 Hz): the run's
+    log is closed valid as run-K.interrupted.mcap, and the worker dies of SIGTERM."""
+    from multiprocessing import get_context
+
+    from testbed.mcaplog import INTERRUPTED_METADATA_NAME
+    path = tmp_path / "slow.toml"
+    path.write_text(SCENARIO.replace('nominal = "approach"', 'nominal = "approach"\nrate_hz = 1000.0')
+                    + "[sim]\nrate_hz = 2000.0\n")
+    scn = scenario.load(path)
+    (tmp_path / "runs").mkdir()
+    env_path = next((setup[1] / "serial").glob("envelope.npz"))
+    worker = get_context("spawn").Process(target=_fly_in_a_worker, args=(scn, env_path, tmp_path, tmp_path, 3))
+    worker.start()
+    part, deadline = tmp_path / "runs" / "run-3.mcap.part", time.monotonic() + 60
+    while not part.exists() and worker.is_alive() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.2)  # well inside the flight, which takes seconds
+    worker.terminate()
+    worker.join(30)
+    assert worker.exitcode == -signal.SIGTERM
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["run-3.interrupted.mcap"]
+    messages, metadata = _readable(tmp_path / "runs" / "run-3.interrupted.mcap")
+    assert messages > 100 and INTERRUPTED_METADATA_NAME in metadata
+
+
+def _send_in_a_worker(scn, env_path, out, tracks, pipe):
+    """A pool worker blocked sending 1 MB into a pipe nobody reads (a spawned target), as
+    one sending its result to a pool that has stopped reading."""
+    campaign._init_worker(scn, env_path, out, tracks)
+    pipe.send_bytes(b"x" * 2**20)
+
+
+def test_a_worker_stopped_while_it_sends_leaves_after_the_grace(setup, tmp_path):
+    """SIGTERM to a worker out of a run waits (it may be half-way through sending a result
+    the pool reads), but not for ever: a send that nobody reads ends with the worker
+    dying of SIGTERM STOP_GRACE_S later."""
+    from multiprocessing import Pipe, get_context
+    path, root, _, _ = setup
+    reader, writer = Pipe(duplex=False)
+    worker = get_context("spawn").Process(target=_send_in_a_worker, args=(
+        scenario.load(path), root / "serial" / "envelope.npz", tmp_path, tmp_path, writer))
+    worker.start()
+    deadline = time.monotonic() + 60
+    while not (tmp_path / str(worker.pid)).exists() and time.monotonic() < deadline:  # its track file: initialised
+        time.sleep(0.01)
+    time.sleep(0.5)  # blocked in the send by now
+    t0 = time.monotonic()
+    worker.terminate()
+    worker.join(30)
+    assert worker.exitcode == -signal.SIGTERM
+    assert time.monotonic() - t0 >= campaign.STOP_GRACE_S  # it waited before it gave up the send
+    reader.close()
 
 
 START_COLUMNS = ("run_index", "seed", "grp", "h0_ft", "x0_ft", "y0_ft", "v0_fps", "gamma0_rad", "psi0_rad",
