@@ -20,6 +20,11 @@ for sixd) minus a second one. The real grid is measured after that (median of --
 when one solve takes under 10 s, else once). ``--grid N`` or ``--grid N,N,...``
 (repeatable: one per problem of the case, fast then slow) overrides the grids;
 ``--scenario`` the scenario (default: the schema's defaults, the paper's flight domain).
+The paper cases also report the solve's process CPU time (all threads; on a shared machine the
+wall time includes waiting for a core), and with ``--pointwise`` the same solve with the
+system's pointwise functions in place of its block functions (the solver's generic path, the
+one every step took before the block functions), its time and its difference (max |dV| and the
+nodes on the other side of 0; both 0 when the block functions equal the pointwise ones).
 
 FLOP count per point and RK stage (a multiply and an add count 2 whether fused or not; abs,
 min, max, floor and selects count 0), from the kernel source:
@@ -37,6 +42,7 @@ dependent FMA chain (4 cycles latency each).
 
 import argparse
 import atexit
+import copy
 import json
 import os
 import resource
@@ -58,6 +64,8 @@ def _parse():
     p.add_argument("--no-reference", action="store_true", help="skip the hj_reachability comparison")
     p.add_argument("--grid", action="append", help="envelope cases: grid of the case's next problem (N or N,N,...)")
     p.add_argument("--scenario", help="envelope cases: scenario file (default: the schema's defaults)")
+    p.add_argument("--pointwise", action="store_true",
+                   help="paper cases: also solve with the system's pointwise functions (no block functions)")
     return p.parse_args()
 
 
@@ -280,25 +288,46 @@ def _intercepted(problem, count):
     return calls[count - 1]
 
 
-def _measure(name, problem, repeats):
-    """{problem: (seconds, value function)} of one measurement of the case on `problem`.
+def _timed_solves(a, k, repeats):
+    """(median wall seconds, median process CPU seconds, value function) of repeated solves
+    (once when a solve takes over 10 s). CPU time counts every thread; on a shared machine it
+    shows what the solve costs apart from the wait for a core."""
+    times, cpu = [], []
+    while len(times) < repeats and (not times or times[0] <= 10.0):
+        start, start_cpu = time.perf_counter(), time.process_time()
+        vf = reach.solve(*a, **k)
+        times.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    return statistics.median(times), statistics.median(cpu), vf
+
+
+def _measure(name, problem, repeats, pointwise=False):
+    """{problem: (seconds, value function, extra)} of one measurement of the case on `problem`.
     paper cases: the one reach.solve call of that problem, median of repeats (once when a
-    solve takes over 10 s); reach-avoid: one envelope.compute, its fast and slow stage
-    times; sixd: one envelope.compute_sixd."""
+    solve takes over 10 s), extra = CPU seconds and, with `pointwise`, the same solve with the
+    system's pointwise functions (the solver's generic path) against it; reach-avoid: one
+    envelope.compute, its fast and slow stage times; sixd: one envelope.compute_sixd."""
     from testbed import envelope
     if name == "reach-avoid":
         env = envelope.compute(problem, _quiet)
-        return {"fast": (env.meta["timings"]["fast_s"], env.fast), "slow": (env.meta["timings"]["slow_s"], env.slow)}
+        return {"fast": (env.meta["timings"]["fast_s"], env.fast, {}),
+                "slow": (env.meta["timings"]["slow_s"], env.slow, {})}
     if name == "sixd":
         vf, seconds = envelope.compute_sixd(problem, _quiet)
-        return {"sixd": (seconds, vf)}
+        return {"sixd": (seconds, vf, {})}
     a, k = _intercepted(problem, 1 if name == "fast-paper" else 2)
-    times = []
-    while len(times) < repeats and (not times or times[0] <= 10.0):
-        start = time.perf_counter()
-        vf = reach.solve(*a, **k)
-        times.append(time.perf_counter() - start)
-    return {name.split("-")[0]: (statistics.median(times), vf)}
+    seconds, cpu, vf = _timed_solves(a, k, repeats)
+    extra = dict(cpu_seconds=cpu)
+    if pointwise:
+        system = copy.copy(a[0])
+        system.block_hamiltonian = system.block_dissipation = None
+        reach.solve(system, a[1], a[2], 1e-3, **k)  # compile the generic kernel outside the timing
+        p_seconds, p_cpu, p_vf = _timed_solves((system,) + tuple(a[1:]), k, repeats)
+        sense = 1.0 if vf.metadata["set"] == "V >= 0" else -1.0
+        extra["pointwise"] = dict(seconds=p_seconds, cpu_seconds=p_cpu, speedup=p_seconds / seconds,
+                                  max_abs_difference=float(np.abs(vf.values - p_vf.values).max()),
+                                  set_disagreements=int(((sense * vf.values >= 0) != (sense * p_vf.values >= 0)).sum()))
+    return {name.split("-")[0]: (seconds, vf, extra)}
 
 
 def _grid_override(texts, case):
@@ -309,7 +338,7 @@ def _grid_override(texts, case):
     return grids
 
 
-def run_envelope_case(name, grid_texts, repeats, scenario_path):
+def run_envelope_case(name, grid_texts, repeats, scenario_path, pointwise=False):
     case = ENVELOPE_CASES[name]
     load_start = os.getloadavg()[0]
     tiny = _envelope_problem(case, scenario_path, {k: [6, 8, 8, 6, 6, 6] if k == "sixd_grid" else [8] * len(v)
@@ -320,12 +349,13 @@ def run_envelope_case(name, grid_texts, repeats, scenario_path):
         _measure(name, tiny, 1)
         passes.append(time.perf_counter() - start)
     start = time.perf_counter()
-    measured = _measure(name, _envelope_problem(case, scenario_path, _grid_override(grid_texts, case)), repeats)
+    measured = _measure(name, _envelope_problem(case, scenario_path, _grid_override(grid_texts, case)), repeats,
+                        pointwise)
     wall = time.perf_counter() - start
     problems = {}
-    for key, (seconds, vf) in measured.items():
+    for key, (seconds, vf, extra) in measured.items():
         m = vf.metadata
-        problems[key] = dict(grid=list(vf.grid.shape), points=vf.grid.size, seconds=seconds, steps=m["steps"],
+        problems[key] = dict(grid=list(vf.grid.shape), points=vf.grid.size, seconds=seconds, **extra, steps=m["steps"],
                              horizon=m["horizon"], converged=m["converged"], scheme=m["scheme"],
                              integrator=m.get("integrator"), precision=m["dtype"], cfl=m.get("cfl"),
                              marched_in=m.get("marched_in"), point_updates_per_second=vf.grid.size * m["steps"] / seconds)
@@ -353,11 +383,19 @@ def main(args):
         sys.exit(f"unknown case(s) {unknown}; known: {sorted(CASES) + sorted(ENVELOPE_CASES)}")
     for name in names:
         if name in ENVELOPE_CASES:
-            r = run_envelope_case(name, args.grid, args.repeats, args.scenario)
+            r = run_envelope_case(name, args.grid, args.repeats, args.scenario, args.pointwise)
             print(f"{name}: grid {r['grid']}: {r['seconds']:.3f} s after compilation (target {r['target_seconds']} s), "
                   f"compile {r['compile_seconds']:.1f} s ({r['cache']} cache), {r['steps']} steps, "
                   f"{r['point_updates_per_second'] / 1e6:.1f} M point updates/s, peak RSS {r['peak_rss_mb']:.0f} MB, "
                   f"{r['threads']} threads, load {r['load_average_1min']:.2f}")
+            for key, p in r["problems"].items():
+                if "cpu_seconds" in p:
+                    print(f"  {key}: {p['cpu_seconds']:.3f} s CPU (all threads)")
+                if "pointwise" in p:
+                    q = p["pointwise"]
+                    print(f"  {key} with the pointwise functions: {q['seconds']:.3f} s ({q['cpu_seconds']:.3f} s CPU), "
+                          f"{q['speedup']:.1f}x slower; max |dV| {q['max_abs_difference']:.2e}, "
+                          f"{q['set_disagreements']} nodes on the other side of 0")
             if args.json:
                 print(json.dumps(r), flush=True)
             continue

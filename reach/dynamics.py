@@ -16,6 +16,19 @@ arrays; ``params`` the system's tuple of arrays):
 * ``dissipation(x, params, k) -> float``: a bound on ``|dH/dp_k|`` at ``x`` over all costates,
   i.e. ``max_{u,d} |f_k(x, u, d)|`` (state units per time unit), the Lax-Friedrichs coefficient.
 
+Optional block versions, for systems built for one grid whose data are tabulated per node: the
+solver works on blocks of ``count`` consecutive lines of the last axis (``n`` nodes each, the
+lines consecutive along axis ndim - 2), and a system may evaluate a block in one call, indexing
+its tables once per block and looping over its controls outside a loop over the block's nodes
+(which vectorises). ``idx`` (int64, ndim) holds the node index of the block's first node on
+every axis but the last; node ``i`` of line ``b`` is column ``b * n + i`` of ``xs`` (its
+coordinates), ``ps`` (its costate) and ``work`` (a scratch the function may overwrite), all
+float64 (ndim, >= count * n), and of the outputs. Each must equal its pointwise function at the
+nodes; grids of two or more axes.
+
+* ``block_hamiltonian(idx, count, n, xs, ps, params, work, out)``: ``out[j] = hamiltonian(xs[:, j], ps[:, j], params)``.
+* ``block_dissipation(idx, count, n, xs, params, out)``: ``out[k, j] = dissipation(xs[:, j], params, k)``.
+
 Time-invariant systems only: none of the functions takes the time.
 """
 
@@ -27,11 +40,13 @@ class System:
 
     Attributes: ``name``, ``ndim``, ``n_controls``, ``n_disturbances``, ``control_mode``
     (``"max"`` or ``"min"``), ``params`` (tuple of C-contiguous arrays), ``parameters`` (a dict of
-    plain numbers and lists recorded in a ValueFunction's metadata) and the five functions.
+    plain numbers and lists recorded in a ValueFunction's metadata), the five functions and the
+    optional block functions (None: the solver loops over the pointwise ones).
     """
 
     def __init__(self, *, name, ndim, n_controls, n_disturbances, control_mode, params, parameters,
-                 dynamics, hamiltonian, optimal_control, optimal_disturbance, dissipation):
+                 dynamics, hamiltonian, optimal_control, optimal_disturbance, dissipation, block_hamiltonian=None,
+                 block_dissipation=None):
         if control_mode not in ("max", "min"):
             raise ValueError(f"control_mode must be 'max' or 'min', got {control_mode!r}")
         self.name = name
@@ -46,6 +61,11 @@ class System:
         self.optimal_control = optimal_control
         self.optimal_disturbance = optimal_disturbance
         self.dissipation = dissipation
+        if block_hamiltonian is not None or block_dissipation is not None:
+            if self.ndim < 2:
+                raise ValueError(f"{name}: block functions need a grid of two or more axes")
+        self.block_hamiltonian = block_hamiltonian
+        self.block_dissipation = block_dissipation
 
     @property
     def mode_sign(self):

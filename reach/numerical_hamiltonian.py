@@ -12,86 +12,149 @@ backward time tau = -t (value units per time unit), and returns the CFL bound
 (``local=True``, local Lax-Friedrichs) or the per-axis grid maximum ``alpha_global``
 (Lax-Friedrichs). ``out`` may be ``u0`` (read and written at the same point only), never ``v``.
 
-Work goes by lines of the last (contiguous) axis: stencil rows are views into ``v`` (copies only
-in ghost buffers at the edges), derivatives of a line are computed axis by axis into line-sized
-scratch, then one loop over the line evaluates the Hamiltonian with the loop over axes unrolled
-(``NDIM`` is a compile-time constant), so every inner loop is branch-free over contiguous memory
-and LLVM vectorises it. Each thread allocates its scratch once per call; nothing per point.
+Work goes by blocks of consecutive lines of the last (contiguous) axis, taken along the axis
+before it (about ``BLOCK_NODES`` nodes, so the vector loops run full SIMD iterations: a 30-node
+line leaves most of a 16-lane loop to its scalar remainder): stencil rows are views into ``v``
+(copies only in ghost buffers at the edges), derivatives of a block are computed axis by axis
+into block-sized scratch, then the system's block functions (``reach.dynamics``; by default
+its pointwise functions at each node) give H and alpha, and one loop over the block assembles
+the rate with the loop over axes unrolled (``NDIM`` is a compile-time constant). Every inner
+loop is branch-free over contiguous memory and LLVM vectorises it. Each thread allocates its
+scratch once per call; nothing per point.
 
-``stage`` is a template: ``stage_kernel`` binds HAM and DISS (the system's hamiltonian and
-dissipation), NDIM, DERIV (the scheme kernel for the value dtype) and HALF (its half-width).
+``stage`` is a template: ``stage_kernel`` binds HBLOCK and ABLOCK (the system's block
+Hamiltonian and dissipation), NDIM, DERIV (the scheme kernel for the value dtype) and HALF (its
+half-width).
 """
 
 import numba as nb
 import numpy as np
 
-from reach.boundary_conditions import last_rows, outer_rows
+from reach.boundary_conditions import block_rows, last_rows, outer_rows
 from reach.finite_differences import upwind
 from reach.specialize import specialize
 
-HAM = DISS = NDIM = DERIV = HALF = LINES = None  # bound per specialisation
+HAM = DISS = NDIM = DERIV = HALF = BLOCKS = HBLOCK = ABLOCK = None  # bound per specialisation
+BLOCK_NODES = 256  # the solver's block size: a few full SIMD iterations per loop, the scratch in L1
 
 
-def stage_lines(first, stop, v, u0, out, a, b, c, shape, strides, periodic, lo, dx, local, alpha_global, tube,
-                params):
-    """The stage for lines ``first .. stop - 1``; returns their CFL bound."""
+def pointwise_hamiltonian(idx, count, n, xs, ps, params, work, out):
+    """The default block Hamiltonian: the system's ``hamiltonian`` (HAM) at each node."""
+    xs_t, ps_t = xs.T, ps.T  # column views by integer index are cheaper than xs[:, i]
+    for i in range(count * n):
+        out[i] = HAM(xs_t[i], ps_t[i], params)
+
+
+def pointwise_dissipation(idx, count, n, xs, params, out):
+    """The default block dissipation: the system's ``dissipation`` (DISS) at each node and axis."""
+    xs_t = xs.T
+    for i in range(count * n):
+        for k in range(NDIM):
+            out[k, i] = DISS(xs_t[i], params, k)
+
+
+@nb.njit(cache=True)
+def block_shape(shape, target):
+    """(blocks per plane, lines per block): the lines of the last axis are taken in blocks of
+    consecutive lines along the axis before it (the whole line when the grid is 1-D), about
+    ``target`` nodes per block, split evenly."""
+    n = shape[shape.size - 1]
+    n_mid = shape[shape.size - 2] if shape.size > 1 else 1
+    per_plane = (n_mid + max(1, target // n) - 1) // max(1, target // n)
+    return per_plane, (n_mid + per_plane - 1) // per_plane
+
+
+def stage_blocks(first, stop, v, u0, out, a, b, c, shape, strides, periodic, lo, dx, local, alpha_global, tube,
+                 params, per_plane, lines):
+    """The stage for blocks ``first .. stop - 1`` (``lines`` lines each, ``per_plane`` blocks per
+    plane of the last two axes); returns their CFL bound."""
     last = NDIM - 1
+    mid = max(last - 1, 0)
     n = shape[last]
+    n_mid = shape[mid] if NDIM > 1 else 1
+    width = lines * n
     ftype = v.dtype
-    ghost = np.empty((7, n), ftype)
-    pad = np.empty(n + 6, ftype)
-    dl = np.empty((NDIM, n), ftype)
-    dr = np.empty((NDIM, n), ftype)
-    xs = np.empty((NDIM, n))
-    ps = np.empty((NDIM, n))
-    cfl = np.empty(n)
-    rate = np.empty(n)
+    ghost = np.empty((7, width), ftype)
+    pad = np.empty(lines * (n + 6), ftype)
+    dl = np.empty((NDIM, width), ftype)
+    dr = np.empty((NDIM, width), ftype)
+    dl_pad = np.empty(lines * (n + 6), ftype)
+    dr_pad = np.empty(lines * (n + 6), ftype)
+    xs = np.empty((NDIM, width))
+    ps = np.empty((NDIM, width))
+    work = np.empty((NDIM, width))
+    alpha = np.empty((NDIM, width))
+    cfl = np.empty(width)
+    rate = np.empty(width)
     idx = np.zeros(NDIM, np.int64)
     inv_dx = 1.0 / dx
-    xs_t, ps_t = xs.T, ps.T  # column views by integer index are cheaper than xs[:, i]
-    for i in range(n):
-        xs[last, i] = lo[last] + i * dx[last]
+    for line in range(lines):
+        for i in range(n):
+            xs[last, line * n + i] = lo[last] + i * dx[last]
+    if not local:
+        for k in range(NDIM):
+            alpha[k, :] = alpha_global[k]
     bound = 0.0
-    for line in range(first, stop):
-        rem = line
-        base = 0
-        for k in range(last - 1, -1, -1):
+    for block in range(first, stop):
+        rem = block // per_plane
+        j0 = (block % per_plane) * lines
+        count = min(lines, n_mid - j0)
+        size = count * n
+        base = j0 * n  # flat index of the block's first node
+        for k in range(mid - 1, -1, -1):
             idx[k] = rem % shape[k]
             rem //= shape[k]
             base += idx[k] * strides[k]
-        for k in range(last):
-            rows = outer_rows(v, ghost, base - idx[k] * strides[k], strides[k], idx[k], shape[k],
-                              periodic[k], HALF, n)
-            DERIV(rows, n, ftype.type(inv_dx[k]), dl[k], dr[k])
-            xs[k, :] = lo[k] + idx[k] * dx[k]
-        DERIV(last_rows(v, pad, base, n, periodic[last]), n, ftype.type(inv_dx[last]), dl[last], dr[last])
-        for i in range(n):  # kept apart: storing ps in the loop below would stop its vectorisation
-            for k in range(NDIM):
+        if NDIM > 1:
+            idx[mid] = j0
+            for line in range(count):
+                xs[mid, line * n:(line + 1) * n] = lo[mid] + (j0 + line) * dx[mid]
+        for k in range(NDIM):  # one call site of DERIV: it is large once inlined and vectorised
+            if k < mid:
+                rows = outer_rows(v, ghost, base - idx[k] * strides[k], strides[k], idx[k], shape[k], periodic[k],
+                                  HALF, size)
+                xs[k, :size] = lo[k] + idx[k] * dx[k]
+            elif k < last:
+                rows = block_rows(v, ghost, base - j0 * n, j0, count, n_mid, periodic[mid], HALF, n)
+            else:
+                rows = last_rows(v, pad, base, n, count, periodic[last])
+            m = size if k < last else count * (n + 6) - 6
+            DERIV(rows, m, ftype.type(inv_dx[k]), dl[k] if k < last else dl_pad, dr[k] if k < last else dr_pad)
+        for line in range(count):
+            for i in range(n):
+                dl[last, line * n + i] = dl_pad[line * (n + 6) + i]
+                dr[last, line * n + i] = dr_pad[line * (n + 6) + i]
+        for k in range(NDIM):
+            for i in range(size):
                 ps[k, i] = 0.5 * (np.float64(dl[k, i]) + np.float64(dr[k, i]))
-        for i in range(n):
-            x = xs_t[i]
-            r = HAM(x, ps_t[i], params)
+        HBLOCK(idx, count, n, xs, ps, params, work, rate)
+        if local:
+            ABLOCK(idx, count, n, xs, params, alpha)
+        for i in range(size):
+            r = rate[i]
             bound_i = 0.0
             for k in range(NDIM):
-                ak = DISS(x, params, k) if local else alpha_global[k]
-                r += 0.5 * ak * (np.float64(dr[k, i]) - np.float64(dl[k, i]))
-                bound_i += ak * inv_dx[k]
+                r += 0.5 * alpha[k, i] * (np.float64(dr[k, i]) - np.float64(dl[k, i]))
+                bound_i += alpha[k, i] * inv_dx[k]
             rate[i] = min(r, 0.0) if tube else r
             cfl[i] = bound_i
-        for i in range(n):  # kept apart: this store in the loop above stops its vectorisation
+        for i in range(size):  # kept apart: this store in the loop above stops its vectorisation
             out[base + i] = a * u0[base + i] + b * v[base + i] + c * rate[i]
-        for i in range(n):
+        for i in range(size):
             bound = max(bound, cfl[i])
     return bound
 
 
-def stage(v, u0, out, a, b, c, shape, strides, periodic, lo, dx, local, alpha_global, tube, params, nthreads):
-    """Split the lines of the last axis evenly over ``nthreads`` threads (``LINES`` = stage_lines)."""
-    nlines = v.size // shape[shape.size - 1]
+def stage(v, u0, out, a, b, c, shape, strides, periodic, lo, dx, local, alpha_global, tube, params, nthreads,
+          block_nodes):
+    """Split the blocks of about ``block_nodes`` nodes evenly over ``nthreads`` threads (``BLOCKS`` =
+    stage_blocks); the result does not depend on the block size."""
+    per_plane, lines = block_shape(shape, block_nodes)
+    nblocks = v.size // (shape[shape.size - 1] * (shape[shape.size - 2] if shape.size > 1 else 1)) * per_plane
     bounds = np.zeros(nthreads)
     for t in nb.prange(nthreads):
-        bounds[t] = LINES(t * nlines // nthreads, (t + 1) * nlines // nthreads, v, u0, out, a, b, c, shape, strides,
-                          periodic, lo, dx, local, alpha_global, tube, params)
+        bounds[t] = BLOCKS(t * nblocks // nthreads, (t + 1) * nblocks // nthreads, v, u0, out, a, b, c, shape,
+                           strides, periodic, lo, dx, local, alpha_global, tube, params, per_plane, lines)
     return bounds.max()
 
 
@@ -119,10 +182,13 @@ _OPTIONS = dict(error_model="numpy", fastmath={"contract"})
 def stage_kernel(system, scheme_name, dtype):
     """The compiled stage kernel for this system's functions, this scheme and this value dtype."""
     scheme = upwind.SCHEMES[scheme_name]
-    bindings = dict(HAM=system.hamiltonian, DISS=system.dissipation, NDIM=system.ndim,
-                    DERIV=upwind.kernel(scheme_name, dtype), HALF=scheme.half_width)
-    lines = specialize(stage_lines, bindings, **_OPTIONS)
-    return specialize(stage, dict(LINES=lines), parallel=True, **_OPTIONS)
+    pointwise = dict(HAM=system.hamiltonian, DISS=system.dissipation, NDIM=system.ndim)
+    hblock = system.block_hamiltonian or specialize(pointwise_hamiltonian, pointwise, inline="always", **_OPTIONS)
+    ablock = system.block_dissipation or specialize(pointwise_dissipation, pointwise, inline="always", **_OPTIONS)
+    bindings = dict(HBLOCK=hblock, ABLOCK=ablock, NDIM=system.ndim, DERIV=upwind.kernel(scheme_name, dtype),
+                    HALF=scheme.half_width)
+    blocks = specialize(stage_blocks, bindings, **_OPTIONS)
+    return specialize(stage, dict(BLOCKS=blocks), parallel=True, **_OPTIONS)
 
 
 def global_alpha_kernel(system):

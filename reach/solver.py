@@ -154,7 +154,7 @@ def _bind_stage(system, grid, settings, tube):
     if not local:
         numerical_hamiltonian.global_alpha_kernel(system)(grid.shape_array, grid.lo, grid.spacing, system.params, alpha)
     fixed = (grid.shape_array, grid.strides_array, grid.periodic_array, grid.lo, grid.spacing, local, alpha, tube,
-             system.params, nb.get_num_threads())
+             system.params, nb.get_num_threads(), numerical_hamiltonian.BLOCK_NODES)
 
     def stage(v, u0, out, a, b, c):
         return kernel(v, u0, out, a, b, c, *fixed)

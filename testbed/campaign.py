@@ -20,6 +20,9 @@ on Dask a lost worker) costs that run one attempt: the runs in flight are flown 
 a fresh process pool, or resubmitted to the cluster), and a run whose workers died on
 MAX_ATTEMPTS attempts is stored as an "error" row (reason WORKER_LOST, the deaths in its
 traceback column) while the campaign goes on.
+A Dask cluster left with no worker for [cluster] no_workers_timeout_s stops the campaign
+as a signal does (runs kept, logs closed), with exit status 75, so that it does not wait
+forever on a cluster that is gone.
 
 Ctrl-C or SIGTERM (or a crash) loses no finished run: `glideback campaign` stops flying,
 terminates its workers (each finalises the MCAP log of the run it was flying as
@@ -67,6 +70,8 @@ from testbed.units import FPS_PER_KT
 ENVELOPE_FILE = "envelope.npz"
 RUNS_DIR = "runs"
 IN_FLIGHT_PER_WORKER = 2  # runs queued per worker: enough to keep it busy, few to cancel
+EXIT_CLUSTER_LOST = 75  # sysexits' EX_TEMPFAIL: try again later (with --resume)
+CLUSTER_POLL_S = 2.0  # a Dask campaign looks at its cluster this often while no run finishes
 RERUN_RUNS_PER_FILE = 500  # runs per file of the rerun recording (see _Recording)
 STOP_GRACE_S = 2.0  # a worker told to stop between runs leaves within this (see _worker_sigterm)
 MAX_ATTEMPTS = 2  # attempts of a run whose worker dies, before it is stored as an error row
@@ -93,7 +98,8 @@ def code_version():
 class CampaignResult:
     """What a call flew: the folder, the runs stored in all (of `total`), the runs flown
     now, the landed runs stored, whether it stopped before the end (a signal or max_runs),
-    and the signal that stopped it (signal.SIGINT or SIGTERM; 0 for none)."""
+    the signal that stopped it (signal.SIGINT or SIGTERM; 0 for none), and why a Dask
+    cluster stopped it (ClusterLost's message; empty for none)."""
 
     out_dir: Path
     stored: int
@@ -102,6 +108,7 @@ class CampaignResult:
     landed: int
     interrupted: bool
     stop_signal: int = 0
+    cluster_lost: str = ""
 
 
 class Terminated(KeyboardInterrupt):
@@ -176,7 +183,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
         progress(f"campaign {scn.name!r}: {total} runs, {len(done)} stored, flying {len(todo)} into {out_dir}")
         bar = _Progress(total, len(done), landed, progress)
         local = scheduler is None and (workers or os.cpu_count() or 1) > 1 and len(todo) > 1
-        pool, rerun_log, stop_signal = None, None, 0
+        pool, rerun_log, stop_signal, lost = None, None, 0, ""
         try:
             try:
                 if local:  # the workers start up while this process opens the rerun recording
@@ -206,6 +213,13 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
                 rerun_log.close(error=exc)
             progress(f"interrupted by {signal.Signals(stop_signal).name}: {bar.stored} of {total} runs stored in "
                      f"{store.path}; `glideback campaign {scenario_path} --out {out_dir} --resume` flies the rest")
+        except ClusterLost as exc:
+            lost = str(exc)
+            if rerun_log is not None:
+                rerun_log.close(error=exc)
+            progress(f"stopped: {lost}: {bar.stored} of {total} runs stored in {store.path}; start workers, then "
+                     f"`glideback campaign {scenario_path} --out {out_dir} --scheduler {scheduler} --resume` flies "
+                     "the rest")
         except BaseException as exc:
             if rerun_log is not None:
                 rerun_log.close(error=exc)
@@ -221,7 +235,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
         from testbed.report import write_report
         write_report(out_dir, csv=True, progress=progress)
     return CampaignResult(out_dir, stored, total, bar.flown, bar.landed, bool(stop_signal) or not complete,
-                          stop_signal)
+                          stop_signal, lost)
 
 
 def _check_out_dir(out_dir, scenario_path, sha, resume):
@@ -571,7 +585,8 @@ def _fly_dask(address, security, scn, env, env_path, out_dir, todo, finished, pr
     whose future was cancelled, is submitted again, and stored as an error row at
     MAX_ATTEMPTS losses."""
     try:
-        from distributed import Client, KilledWorker, as_completed
+        from distributed import Client, KilledWorker
+        from distributed import wait as dask_wait
     except ImportError:
         raise InputError("--scheduler needs Dask: python -m pip install 'dask[distributed]'") from None
     try:
@@ -593,25 +608,63 @@ def _fly_dask(address, security, scn, env, env_path, out_dir, todo, finished, pr
 
         queue = list(reversed(todo))
         window = IN_FLIGHT_PER_WORKER * max(1, sum(client.nthreads().values()))
-        futures = as_completed([submit(queue.pop()) for _ in range(min(window, len(queue)))])
+        pending = {submit(queue.pop()) for _ in range(min(window, len(queue)))}
+        watch = _NoWorkers(client, address, scn.raw["cluster"]["no_workers_timeout_s"])
         try:
-            for future in futures:
-                k = runs.pop(future)
+            while pending:
                 try:
-                    result = future.result()
-                except (KilledWorker, CancelledError) as exc:
-                    losses.setdefault(k, []).append("".join(traceback.format_exception_only(exc)).strip())
-                    if len(losses[k]) < MAX_ATTEMPTS:
-                        progress(f"run {k}: its Dask worker was lost ({type(exc).__name__}); submitted again")
-                        futures.add(submit(k))
-                        continue
-                    result = (_lost_row(scn, env, k, _death_story(k, losses[k], "Dask")), None)
-                finished(*result)
-                if queue:
-                    futures.add(submit(queue.pop()))
+                    done, _ = dask_wait(list(pending), timeout=CLUSTER_POLL_S, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    done = ()
+                watch.check(bool(done))
+                for future in done:
+                    pending.discard(future)
+                    k = runs.pop(future)
+                    try:
+                        result = future.result()
+                    except (KilledWorker, CancelledError) as exc:
+                        losses.setdefault(k, []).append("".join(traceback.format_exception_only(exc)).strip())
+                        if len(losses[k]) < MAX_ATTEMPTS:
+                            progress(f"run {k}: its Dask worker was lost ({type(exc).__name__}); submitted again")
+                            pending.add(submit(k))
+                            continue
+                        result = (_lost_row(scn, env, k, _death_story(k, losses[k], "Dask")), None)
+                    finished(*result)
+                    if queue:
+                        pending.add(submit(queue.pop()))
         except BaseException:
-            client.cancel(list(futures.futures))
+            client.cancel(list(pending))
             raise
+
+
+class ClusterLost(RuntimeError):
+    """The Dask cluster has had no worker for [cluster] no_workers_timeout_s: the campaign
+    stops as on a signal (finished runs kept, --resume flies the rest)."""
+
+
+class _NoWorkers:
+    """Watches a Dask client's cluster between results: raises ClusterLost once it has had
+    no worker (or its scheduler has not answered) for `timeout_s` with no run finishing."""
+
+    def __init__(self, client, address, timeout_s):
+        self.client, self.address, self.timeout_s = client, address, timeout_s
+        self.since = None
+
+    def check(self, progressed):
+        if progressed or self._workers():
+            self.since = None
+            return
+        now = time.monotonic()
+        self.since = self.since if self.since is not None else now
+        if now - self.since >= self.timeout_s:
+            raise ClusterLost(f"the Dask cluster at {self.address} has had no worker for {self.timeout_s:g} s "
+                              "([cluster] no_workers_timeout_s)")
+
+    def _workers(self):
+        try:
+            return len(self.client.nthreads())
+        except (OSError, TimeoutError):  # the scheduler is unreachable: no worker of ours either
+            return 0
 
 
 # Dask config keys of the client's TLS credentials, by [cluster] key of the scenario
@@ -759,7 +812,8 @@ def _stop_signals():
 
 def cli(args):
     """`glideback campaign`: exit 0 when every run is stored (the summary on stdout),
-    128 + the signal (130 for SIGINT, 143 for SIGTERM) when stopped by one."""
+    128 + the signal (130 for SIGINT, 143 for SIGTERM) when stopped by one, EXIT_CLUSTER_LOST
+    when its Dask cluster had no worker for too long."""
     with _stop_signals():
         try:
             result = run_campaign(args.scenario, args.out, workers=args.workers, scheduler=args.scheduler,
@@ -770,6 +824,8 @@ def cli(args):
                     "report; the rows stored are kept (--resume flies any missing run, `glideback report DIR` "
                     "rebuilds the report)")
             return 128 + sig
+    if result.cluster_lost:
+        return EXIT_CLUSTER_LOST
     if result.interrupted:
         return 128 + (result.stop_signal or signal.SIGINT)
     print((result.out_dir / "summary.md").read_text(encoding="utf-8"))

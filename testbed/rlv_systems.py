@@ -93,6 +93,26 @@ def _ended(x, live):
     return False
 
 
+@nb.njit(**_JIT)
+def _inside(q, live, k):
+    """Whether coordinate q of axis k is inside the live box (branch-free, for vector loops)."""
+    return (live[2 * k] <= q) & (q <= live[2 * k + 1])
+
+
+@nb.njit(**_JIT)
+def _zero_ended_in_block(size, n, xs, live, out):
+    """out[..., j] = 0 at the block's nodes outside the live box along its last two axes (the
+    other axes are the block's: checked by the caller); nothing to do, and no pass over the
+    block, when its corner nodes are inside (coordinates grow with the node index)."""
+    mid, last = xs.shape[0] - 2, xs.shape[0] - 1
+    if (_inside(xs[mid, 0], live, mid) & _inside(xs[mid, size - 1], live, mid) & _inside(xs[last, 0], live, last)
+            & _inside(xs[last, n - 1], live, last)):
+        return
+    for j in range(size):
+        if not (_inside(xs[mid, j], live, mid) & _inside(xs[last, j], live, last)):
+            out[..., j] = 0.0
+
+
 def live_box(grid, domain_lo, domain_hi):
     """The `_ended` bounds: the flight domain per axis (periodic axes: the grid's span)."""
     out = np.empty(2 * grid.ndim)
@@ -134,7 +154,7 @@ def _node(x, lo, step, n):
 # Fast problem: state (h, V, gamma); controls (alpha, mu); no disturbance (W_h = 0).
 # params = (scalars, lift (n_h, n_V, n_a), drag (n_h, n_V, n_a), g (n_h,), alphas (n_a,),
 #           alpha_bp, mach_bp, CL, CD, consts, sin_gamma (n_g,), cos_gamma (n_g,),
-#           dissipation (n_h, n_V, n_g, 3), live, 1/J_h (n_h,), 1/J_gamma (n_g,))
+#           dissipation (n_h, 3, n_V * n_g), live, 1/J_h (n_h,), 1/J_gamma (n_g,))
 # scalars = [sign, h_lo, dh, n_h, V_lo, dV, n_V, cos_mu_max, mu_max, gamma_lo, dgamma, n_g, s_h,
 #            s_gamma, c_gamma]
 # ---------------------------------------------------------------------------------------------
@@ -189,12 +209,59 @@ def _fast_dissipation(x, params, k):
     i = _node(x[0], s[1], s[2], int(s[3]))
     j = _node(x[1], s[4], s[5], int(s[6]))
     m = _node(x[2], s[9], s[10], int(s[11]))
-    return params[12][i, j, m, k]
+    return params[12][i, k, j * int(s[11]) + m]
+
+
+@nb.njit(**_JIT)
+def _fast_block_hamiltonian(idx, count, n, xs, ps, params, work, out):
+    """`_fast_hamiltonian` over a block of gamma lines (h fixed, V by line): per line the aero
+    tables are fixed, so the search over alphas is the outer loop and the nodes the inner one."""
+    live = params[LIVE_FAST]
+    if not _inside(xs[0, 0], live, 0):
+        out[:count * n] = 0.0
+        return
+    s = params[0]
+    sign, cmax = s[0], s[7]
+    i = idx[0]
+    lift, drag, g = params[1], params[2], params[3][i]
+    sin_g, cos_g, jac_h, jac_g = params[10], params[11], params[14][i], params[15]
+    up, best = work[0], work[1]
+    for line in range(count):
+        j, off = idx[1] + line, line * n
+        v = xs[1, off]
+        for m in range(n):
+            up[off + m] = sign * ps[2, off + m] * jac_g[m] / v
+            best[off + m] = -1e300
+        for a in range(lift.shape[2]):
+            lm, dm = lift[i, j, a], drag[i, j, a]
+            for m in range(n):
+                turn = lm * up[off + m]
+                best[off + m] = max(best[off + m], -sign * ps[1, off + m] * dm + (turn if turn >= 0.0 else turn * cmax))
+        for m in range(n):
+            p_gamma = ps[2, off + m] * jac_g[m]
+            out[off + m] = (ps[0, off + m] * jac_h * v * sin_g[m] - ps[1, off + m] * g * sin_g[m]
+                            - p_gamma * g * cos_g[m] / v + sign * best[off + m])
+    _zero_ended_in_block(count * n, n, xs, live, out)
+
+
+@nb.njit(**_JIT)
+def _fast_block_dissipation(idx, count, n, xs, params, out):
+    """`_fast_dissipation` over a block: contiguous runs of the node table."""
+    live = params[LIVE_FAST]
+    size = count * n
+    if not _inside(xs[0, 0], live, 0):
+        out[:, :size] = 0.0
+        return
+    table = params[12][idx[0]]
+    start = idx[1] * n
+    for k in range(3):
+        out[k, :size] = table[k, start:start + size]
+    _zero_ended_in_block(size, n, xs, live, out)
 
 
 def _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, cos_mu_max, inv_jac_h, inv_jac_g):
-    """max over the candidate controls of |f_k| at every (h, V, gamma) node, (n_h, n_V, n_g, 3),
-    in grid units (h rate divided by dh/dxi)."""
+    """max over the candidate controls of |f_k| at every (h, V, gamma) node, (n_h, 3, n_V * n_g)
+    (a block of lines' bounds are contiguous), in grid units (h rate divided by dh/dxi)."""
     v = v_nodes[None, :, None, None]
     sg, cg = sin_g[None, None, :, None], cos_g[None, None, :, None]
     gg = g[:, None, None, None]
@@ -204,7 +271,7 @@ def _fast_dissipation_table(v_nodes, sin_g, cos_g, lift, drag, g, cos_mu_max, in
     table[..., 1] = np.max(np.abs(-dm - gg * sg), axis=-1)
     table[..., 2] = (np.max(np.maximum(np.abs(lm - gg * cg), np.abs(lm * cos_mu_max - gg * cg)) / v, axis=-1)
                      * inv_jac_g[None, None, :])
-    return table
+    return np.ascontiguousarray(table.transpose(0, 3, 1, 2)).reshape(len(g), 3, -1)
 
 
 @nb.njit(**_JIT)
@@ -269,7 +336,8 @@ class FastRLV(System):
                             stretch_gamma_rad=[float(v) for v in stretch_gamma_rad]),
             dynamics=_fast_dynamics, hamiltonian=_fast_hamiltonian,
             optimal_control=_fast_optimal_control, optimal_disturbance=_no_disturbance,
-            dissipation=_fast_dissipation)
+            dissipation=_fast_dissipation, block_hamiltonian=_fast_block_hamiltonian,
+            block_dissipation=_fast_block_dissipation)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -278,10 +346,12 @@ class FastRLV(System):
 # params = (scalars, combo_v (n_h, m), combo_gamma (n_h, m), combo_turn (n_h, m),
 #           n_combos (n_h,), wind (n_h, 4) = [wx_lo, wx_hi, wy_lo, wy_hi], diss (n_h, 4)
 #           (physical units), live, 1/J_h (n_h,), 1/J_x (n_x,), 1/J_y (n_y,),
-#           V sin(gamma) (n_h, m), V cos(gamma) (n_h, m))
+#           V sin(gamma) (n_h, r), V cos(gamma) (n_h, r), cos(psi) (n_psi,), sin(psi) (n_psi,),
+#           turn (n_h, r), combo index (n_h, r), r_combos (n_h,))
 # scalars = [sign, h_lo, dh, n_h, x_lo, dx, n_x, y_lo, dy, n_y, s_h, s_x, s_y]
-# The combos' V sin(gamma) and V cos(gamma) (ft/s) are tabulated so that the Hamiltonian's
-# search over them does no trigonometry.
+# The Hamiltonian searches the r_combos <= n_combos pseudo-controls that can attain it
+# (`turn_side_vertices`), tabulated with their V sin(gamma) and V cos(gamma) (ft/s, so that
+# the search does no trigonometry) and their index among the combos.
 # combo_turn is the largest |psi_dot| (rad/s) the pseudo-control allows; the bank's side
 # is closed-form (the sign of p_psi), so it multiplies |p_psi|.
 # ---------------------------------------------------------------------------------------------
@@ -312,15 +382,15 @@ def _slow_best(x, p, params):
     ph = p[0] * params[8][i]
     px = p[1] * params[9][_node(x[1], s[4], s[5], int(s[6]))]
     py = p[2] * params[10][_node(x[2], s[7], s[8], int(s[9]))]
-    v_sin, v_cos, cturn = params[11], params[12], params[3]
+    v_sin, v_cos, cturn = params[11], params[12], params[15]
     horizontal = sign * (px * math.cos(x[3]) + py * math.sin(x[3]))
     sph, turn = sign * ph, abs(p[3])
     best, arg = -1e300, 0
-    for c in range(int(params[4][i])):
+    for c in range(int(params[17][i])):
         value = sph * v_sin[i, c] + horizontal * v_cos[i, c] + turn * cturn[i, c]
         if value > best:
             best, arg = value, c
-    return i, best, arg, px, py
+    return i, best, int(params[16][i, arg]), px, py
 
 
 @nb.njit(**_JIT)
@@ -368,6 +438,57 @@ def _slow_dissipation(x, params, k):
     return params[6][i, 3]
 
 
+@nb.njit(**_JIT)
+def _slow_block_hamiltonian(idx, count, n, xs, ps, params, work, out):
+    """`_slow_hamiltonian` over a block of psi lines (h and x fixed, y by line): the
+    pseudo-control table is the block's, so the search over it is the outer loop and the
+    whole block the inner one (its per-node coefficients precomputed in work)."""
+    s = params[0]
+    live, i = params[LIVE_SLOW], idx[0]
+    combos, size = int(params[17][i]), count * n
+    if combos == 0 or not (_inside(xs[0, 0], live, 0) & _inside(xs[1, 0], live, 1)):
+        out[:size] = 0.0
+        return
+    sign = s[0]
+    jac_h, jac_x = params[8][i], params[9][idx[1]]
+    cos_psi, sin_psi = params[13], params[14]
+    v_sin, v_cos, cturn, w = params[11][i], params[12][i], params[15][i], params[5][i]
+    sph, horizontal, turn, best = work[0], work[1], work[2], work[3]
+    for line in range(count):
+        jac_y, off = params[10][idx[2] + line], line * n
+        for m in range(n):
+            sph[off + m] = sign * (ps[0, off + m] * jac_h)
+            horizontal[off + m] = sign * (ps[1, off + m] * jac_x * cos_psi[m] + ps[2, off + m] * jac_y * sin_psi[m])
+            turn[off + m] = abs(ps[3, off + m])
+    best[:size] = -1e300
+    for c in range(combos):
+        a, b, t = v_sin[c], v_cos[c], cturn[c]
+        for j in range(size):
+            best[j] = max(best[j], sph[j] * a + horizontal[j] * b + turn[j] * t)
+    for line in range(count):
+        jac_y, off = params[10][idx[2] + line], line * n
+        for m in range(n):
+            out[off + m] = sign * best[off + m] + _wind_term(sign, ps[1, off + m] * jac_x, ps[2, off + m] * jac_y, w)
+    _zero_ended_in_block(size, n, xs, live, out)
+
+
+@nb.njit(**_JIT)
+def _slow_block_dissipation(idx, count, n, xs, params, out):
+    """`_slow_dissipation` over a block: constant along each line but for the live box."""
+    live, i = params[LIVE_SLOW], idx[0]
+    size = count * n
+    if not (_inside(xs[0, 0], live, 0) & _inside(xs[1, 0], live, 1)):
+        out[:, :size] = 0.0
+        return
+    d = params[6][i]
+    out[0, :size] = d[0] * params[8][i]
+    out[1, :size] = d[1] * params[9][idx[1]]
+    out[3, :size] = d[3]
+    for line in range(count):
+        out[2, line * n:(line + 1) * n] = d[2] * params[10][idx[2] + line]
+    _zero_ended_in_block(size, n, xs, live, out)
+
+
 def turn_rate_bound(lift_max, v, gamma, mu_max_rad):
     """The paper's largest |psi_dot| (rad/s): L(alpha_max) sin(mu_max) / (m V cos(gamma)),
     from the largest lift per unit mass lift_max (ft/s^2) at V (ft/s) and gamma (rad)."""
@@ -380,6 +501,23 @@ def hull_vertices(v, gamma, turn):
     set is attained at a vertex of the set's convex hull: the other pseudo-controls are
     dropped, exactly."""
     return hull_indices(np.column_stack([v * np.sin(gamma), v * np.cos(gamma), turn]))
+
+
+def turn_side_vertices(v, gamma, turn):
+    """Indices (sorted) of the pseudo-controls the slow Hamiltonian's search needs: its
+    coefficient on the turn bound is |p_psi| >= 0, so its optimum is attained at a hull
+    vertex on a facet whose outward normal has a turn component >= 0, and every
+    pseudo-control attaining it is such a vertex (at 30^4, 32 of the 60 per altitude). All
+    of them when the set is degenerate (fewer than 5 points, or flat)."""
+    points = np.column_stack([v * np.sin(gamma), v * np.cos(gamma), turn])
+    if len(points) < 5:
+        return np.arange(len(points))
+    scale = np.abs(points).max(axis=0)  # a positive scaling keeps the normals' signs; Qhull likes unit ranges
+    try:
+        hull = ConvexHull(points / np.where(scale > 0.0, scale, 1.0))
+    except QhullError:
+        return np.arange(len(points))
+    return np.unique(hull.simplices[hull.equations[:, 2] >= -1e-9])
 
 
 def hull_indices(points):
@@ -424,15 +562,26 @@ class SlowRLV(System):
         scalars = np.array([sign, grid.lo[0], grid.spacing[0], n_h, grid.lo[1], grid.spacing[1], grid.shape[1],
                             grid.lo[2], grid.spacing[2], grid.shape[2], *stretch_ft])
         inv_jac = tuple(inverse_jacobians(grid, k, stretch_ft[k]) for k in range(3))
+        psi_nodes = grid.coordinate_vectors[3]
+        search = [turn_side_vertices(*c) for c in combos]
+        r = max(1, max(len(k) for k in search))
+        index, s_count = np.zeros((n_h, r)), np.array([len(k) for k in search], float)
+        for i, k in enumerate(search):
+            index[i, :len(k)] = k
+        rows, cols = np.arange(n_h)[:, None], index.astype(int)
+        s_v, s_g, s_t = cv[rows, cols], cg[rows, cols], ct[rows, cols]
         super().__init__(
             name="rlv-slow", ndim=4, n_controls=3, n_disturbances=2, control_mode=control_mode,
-            params=(scalars, cv, cg, ct, count, wind_box, diss, live) + inv_jac + (cv * np.sin(cg), cv * np.cos(cg)),
+            params=(scalars, cv, cg, ct, count, wind_box, diss, live) + inv_jac
+            + (s_v * np.sin(s_g), s_v * np.cos(s_g), np.cos(psi_nodes), np.sin(psi_nodes), s_t, index, s_count),
             parameters=dict(combos_per_altitude=count.astype(int).tolist(), offered_per_altitude=offered,
+                            searched_per_altitude=s_count.astype(int).tolist(),
                             description=description,
                             stretch_ft=[float(v) for v in stretch_ft]),
             dynamics=_slow_dynamics, hamiltonian=_slow_hamiltonian,
             optimal_control=_slow_optimal_control, optimal_disturbance=_worst_wind,
-            dissipation=_slow_dissipation)
+            dissipation=_slow_dissipation, block_hamiltonian=_slow_block_hamiltonian,
+            block_dissipation=_slow_block_dissipation)
 
 
 # ---------------------------------------------------------------------------------------------

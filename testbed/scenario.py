@@ -158,6 +158,7 @@ SCHEMA = {
         "tls_ca_file": Key("str", "", (), "Dask over TLS (--scheduler tls://...): the PEM certificate of the authority that signed the scheduler's and workers' certificates, absolute or relative to the scenario file; empty: Dask's own config (distributed.comm.tls.ca-file)"),
         "tls_cert_file": Key("str", "", (), "Dask over TLS: this client's PEM certificate (it may hold the key too); empty: distributed.comm.tls.client.cert"),
         "tls_key_file": Key("str", "", (), "Dask over TLS: this client's PEM private key, when not in tls_cert_file; empty: distributed.comm.tls.client.key"),
+        "no_workers_timeout_s": _f(300.0, 1.0, 86400.0, "a campaign on a Dask cluster stops (finished runs kept, exit 75: resume it) once the cluster has had no worker for this long"),
     },
     "cones": {
         "sink_s": _f(5.0, 0.01, 1000.0, "sink-rate cone: sink <= max_sink + h / sink_s, so the allowed sink grows by 1 ft/s for every sink_s ft of height"),

@@ -396,6 +396,36 @@ def test_a_run_that_loses_its_dask_worker_twice_is_an_error_row(setup, cache, mo
     assert got[5]["traceback"].count("KilledWorker") == 2
 
 
+def test_a_dask_cluster_left_without_workers_stops_the_campaign(setup, cache, tmp_path):
+    """The cluster's last worker leaves after 3 runs and none comes back: the campaign stops
+    after [cluster] no_workers_timeout_s with those runs kept (exit status 75 on the command
+    line), and --resume on a live cluster completes it with the serial rows."""
+    from distributed import LocalCluster
+    path, root, rows, _ = setup
+    quick = tmp_path / "quick-timeout.toml"
+    quick.write_text(path.read_text() + "[cluster]\nno_workers_timeout_s = 3.0\n")
+    out = root / "dask-no-workers"
+    lines = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        def progress(line):
+            lines.append(line)
+            if line.startswith("[") and " 3/" in line:
+                cluster.scale(0)
+        began = time.monotonic()
+        result = run_campaign(quick, out, scheduler=cluster.scheduler_address, report=False, progress=progress)
+        waited = time.monotonic() - began
+    assert result.interrupted and "no worker for 3 s" in result.cluster_lost, result
+    assert 3 <= result.stored < RUNS and waited < 60
+    assert any(line.startswith("stopped: ") and "--resume" in line for line in lines), lines
+    kept = _flight_rows(out)
+    assert kept == [rows[r["run_index"]] for r in kept]
+    assert (out / "campaign.interrupted.rrd").is_file()
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        again = run_campaign(quick, out, scheduler=cluster.scheduler_address, resume=True, report=False, **QUIET)
+    assert (again.stored, again.interrupted, again.cluster_lost) == (RUNS, False, "")
+    assert _flight_rows(out) == rows
+
+
 BAD = {
     "unknown key": ("[campaign]\nruns = 3\ncolour = 'red'\n", "[campaign] colour", "unknown key"),
     "wrong type": ("[campaign]\nruns = 'many'\n", "[campaign] runs", "expected an integer"),

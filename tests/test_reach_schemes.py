@@ -4,7 +4,7 @@ import numba as nb
 import numpy as np
 import pytest
 
-from reach.boundary_conditions import last_rows, outer_rows
+from reach.boundary_conditions import block_rows, last_rows, outer_rows
 from reach.finite_differences import SCHEMES
 from reach.finite_differences.upwind import kernel
 from reach.vecmath import sincos
@@ -13,7 +13,7 @@ from reach.vecmath import sincos
 @nb.njit(cache=True)
 def _derivatives_periodic(deriv, values, inv_dx, dl, dr):
     pad = np.empty(values.size + 6)
-    deriv(last_rows(values, pad, 0, values.size, True), values.size, inv_dx, dl, dr)
+    deriv(last_rows(values, pad, 0, values.size, 1, True), values.size, inv_dx, dl, dr)
 
 
 def _errors(name, n):
@@ -58,7 +58,7 @@ def _outer(v, ghost, base, stride, j, n, periodic, width):
 @nb.njit(cache=True)
 def _last(v, base, n, periodic):
     pad = np.empty(n + 6)
-    rows = last_rows(v, pad, base, n, periodic)
+    rows = last_rows(v, pad, base, n, 1, periodic)
     out = np.empty((7, n))
     for m in range(7):
         out[m] = rows[m]
@@ -81,6 +81,44 @@ def test_ghost_cells_extrapolate_away_from_zero_and_wrap():
     assert np.allclose(rows[:, 0], [-6.0, -5.0, -4.0, -3.0, -2.0, -1.5, -2.5])
     rows = _last(column, 0, n, True)
     assert np.allclose(rows[:, 5], column[[2, 3, 4, 5, 0, 1, 2]])
+
+
+@nb.njit(cache=True)
+def _block(v, j0, count, n, periodic, width):
+    ghost = np.empty((7, count * width))
+    rows = block_rows(v, ghost, 0, j0, count, n, periodic, 3, width)
+    out = np.empty((7, count * width))
+    for m in range(7):
+        out[m] = rows[m]
+    return out
+
+
+@nb.njit(cache=True)
+def _last_lines(v, base, n, count, periodic):
+    pad = np.empty(count * (n + 6))
+    rows = last_rows(v, pad, base, n, count, periodic)
+    out = np.empty((7, count * (n + 6) - 6))
+    for m in range(7):
+        out[m] = rows[m]
+    return out
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_block_rows_are_the_rows_of_each_line_of_the_block(periodic):
+    # a block of lines along the axis before the last has, line by line, that line's rows
+    rng = np.random.default_rng(2)
+    n, width = 7, 5
+    v = rng.normal(size=n * width)
+    for j0, count in ((0, 3), (2, 3), (3, 4), (0, 7), (5, 2)):
+        rows = _block(v, j0, count, n, periodic, width)
+        for b in range(count):
+            line = _outer(v, np.empty((7, width)), 0, width, j0 + b, n, periodic, width)
+            assert np.array_equal(rows[:, b * width:(b + 1) * width], line), (j0, count, b)
+        # and the lines of the last axis, padded together, are each padded on its own
+        padded = _last_lines(v, j0 * width, width, count, periodic)
+        for b in range(count):
+            alone = _last(v, (j0 + b) * width, width, periodic)
+            assert np.array_equal(padded[:, b * (width + 6):b * (width + 6) + width], alone)
 
 
 @nb.njit(cache=True)

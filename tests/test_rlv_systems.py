@@ -1,15 +1,18 @@
 """The RLV Hamiltonians' closed forms against brute-force searches over the controls and
-winds, at grid nodes, using each system's own dynamics."""
+winds, at grid nodes, using each system's own dynamics; their block versions (what the solver
+calls) against the pointwise ones; the pseudo-control reduction against the full set."""
 
+import copy
 import math
 
 import numpy as np
 import pytest
 
+from reach import solve
 from reach.grid import Grid
 from testbed.pointmass import make_params
 from testbed.pointmass import derivatives
-from testbed.rlv_systems import FastRLV, SixDRLV, SlowRLV
+from testbed.rlv_systems import FastRLV, SixDRLV, SlowRLV, hull_vertices, turn_side_vertices
 from testbed.stretch import jacobian, to_grid, to_physical
 from testbed.units import FPS_PER_KT
 from testbed.vehicle import load_vehicle
@@ -134,3 +137,95 @@ def test_stretched_dynamics_are_the_physical_rates_over_the_jacobian():
         for k in range(3):
             grid_rates[k] *= jacobian(xi[k], stretch[k])
         assert np.allclose(grid_rates, physical, rtol=1e-12, atol=1e-9)
+
+
+def _block_columns(grid, j0, count, idx):
+    """Node coordinates (ndim, count * n) of the solver's block of `count` lines from node j0 of
+    the axis before the last, at node idx[k] of the axes before that."""
+    n, mid = grid.shape[-1], grid.ndim - 2
+    xs = np.empty((grid.ndim, count * n))
+    for k in range(mid):
+        xs[k] = grid.lo[k] + idx[k] * grid.spacing[k]
+    xs[mid] = np.repeat(grid.lo[mid] + (j0 + np.arange(count)) * grid.spacing[mid], n)
+    xs[-1] = np.tile(grid.lo[-1] + np.arange(n) * grid.spacing[-1], count)
+    return xs
+
+
+def _assert_block_functions_match_pointwise(system, grid, lines):
+    """Every block of `lines` lines (and the short last one): the block functions equal the
+    pointwise Hamiltonian and dissipation at each node, for random costates."""
+    n, n_mid = grid.shape[-1], grid.shape[-2]
+    ended = 0
+    for outer in np.ndindex(*grid.shape[:-2]):
+        for j0 in range(0, n_mid, lines):
+            count = min(lines, n_mid - j0)
+            idx = np.array(outer + (j0, 0), np.int64)
+            xs = _block_columns(grid, j0, count, idx)
+            ps = RNG.normal(size=xs.shape) * np.array([1e-3, 1e-2, 1e-2, 1.0][:grid.ndim])[:, None]
+            h, alpha = np.full(count * n, np.nan), np.full((grid.ndim, count * n), np.nan)
+            system.block_hamiltonian(idx, count, n, xs, ps, system.params, np.empty_like(xs), h)
+            system.block_dissipation(idx, count, n, xs, system.params, alpha)
+            for j in range(count * n):
+                x, p = xs[:, j].copy(), ps[:, j].copy()
+                assert h[j] == system.hamiltonian(x, p, system.params)
+                for k in range(grid.ndim):
+                    assert alpha[k, j] == system.dissipation(x, system.params, k)
+                ended += h[j] == 0.0 and not alpha[:, j].any()
+    return ended
+
+
+def test_fast_block_functions_equal_the_pointwise_ones():
+    grid = Grid([0.0, 150 * FPS_PER_KT, -1.0], [to_grid(35000.0, 800.0), 300 * FPS_PER_KT, 1.0], (5, 7, 9))
+    live = [grid.coordinate_vectors[0][1], 1e9, 0.0, 275 * FPS_PER_KT, -0.6, 1.0]  # cuts every axis
+    system = FastRLV(PM, grid, ALPHA, MU, control_mode="min", live=live, stretch_h_ft=800.0,
+                     stretch_gamma_rad=(0.05, -0.035))
+    assert _assert_block_functions_match_pointwise(system, grid, lines=3) > 0  # some nodes have ended
+    assert _assert_block_functions_match_pointwise(FastRLV(PM, grid, ALPHA, MU, paper_grid=5), grid, lines=7) == 0
+
+
+def test_slow_block_functions_equal_the_pointwise_ones():
+    grid = Grid([0.0, to_grid(-1e4, 300.0), to_grid(-1e4, 500.0), -math.pi],
+                [to_grid(35000.0, 800.0), to_grid(1e4, 300.0), to_grid(1e4, 500.0), math.pi], (4, 4, 7, 8),
+                periodic=(3,))
+    combos = [(RNG.uniform(260, 500, n), RNG.uniform(-0.6, 0.1, n), RNG.uniform(0.0, 0.3, n)) for n in (0, 4, 9, 30)]
+    wind = np.tile([-20.0, 4.0, -3.0, 15.0], (4, 1))
+    live = [0.0, 1e9, to_grid(-5e3, 300.0), 1e9, to_grid(-2e3, 500.0), to_grid(6e3, 500.0), -4.0, 4.0]
+    for mode in ("max", "min"):
+        system = SlowRLV(grid, combos, wind, control_mode=mode, live=live, stretch_ft=(800.0, 300.0, 500.0))
+        assert _assert_block_functions_match_pointwise(system, grid, lines=3) > 0
+
+
+def test_solves_with_the_block_and_the_pointwise_functions_agree_bit_for_bit():
+    grid = Grid([0.0, 150 * FPS_PER_KT, -1.0], [35000.0, 300 * FPS_PER_KT, 1.0], (9, 10, 11))
+    live = [1000.0, 35000.0, 0.0, 1e9, -1.0, 0.8]
+    system = FastRLV(PM, grid, ALPHA, MU, control_mode="min", live=live)
+    h, v, g = grid.mesh()
+    target = grid.broadcast(np.hypot((h - 4000.0) / 3000.0, (v - 400.0) / 50.0) - 1.0)
+    pointwise = copy.copy(system)
+    pointwise.block_hamiltonian = pointwise.block_dissipation = None
+    a, b = (solve(s, grid, target, 2.0, formulation="brt") for s in (system, pointwise))
+    assert a.metadata["steps"] == b.metadata["steps"] and np.array_equal(a.values, b.values)
+    assert not np.array_equal(a.values, target)
+
+
+def test_the_slow_search_keeps_every_optimum_with_a_nonnegative_turn_coefficient():
+    # the paper's pseudo-controls: the lowest and highest safe V at each gamma node, with the
+    # turn bound L(alpha_max) sin(mu_max) / (m V cos(gamma)) and L proportional to V^2
+    gamma = np.repeat(np.linspace(-0.9, 0.3, 30), 2)
+    v = np.where(np.arange(60) % 2 == 0, 280.0, 480.0) + RNG.uniform(-20.0, 20.0, 60)
+    turn = 2e-6 * v ** 2 * math.sin(MU) / (v * np.cos(gamma))
+    keep = turn_side_vertices(v, gamma, turn)
+    assert 0 < len(keep) < len(hull_vertices(v, gamma, turn))
+    # the system stores the hull (the controller's candidates) and searches the subset
+    grid = Grid([0.0, -1e4, -1e4, -math.pi], [35000.0, 1e4, 1e4, math.pi], (4, 4, 4, 8), periodic=(3,))
+    system = SlowRLV(grid, [(v, gamma, turn)] * 4, np.zeros((4, 4)))
+    assert system.parameters["searched_per_altitude"] == [len(keep)] * 4
+    assert system.parameters["combos_per_altitude"] == [len(hull_vertices(v, gamma, turn))] * 4
+    points = np.column_stack([v * np.sin(gamma), v * np.cos(gamma), turn])
+    directions = RNG.normal(size=(20000, 3))
+    directions[:, 2] = np.abs(directions[:, 2]) * RNG.choice([0.0, 1.0, 1e3, 1e5, 1e6], 20000)  # turn ~ 1e-3 of V
+    values = points @ directions.T
+    assert np.array_equal(values.max(axis=0), values[keep].max(axis=0))
+    # with a negative turn coefficient some dropped pseudo-control would be the optimum
+    flipped = points @ (directions * [1.0, 1.0, -1.0]).T
+    assert np.any(flipped.max(axis=0) > flipped[keep].max(axis=0))

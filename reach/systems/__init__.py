@@ -64,6 +64,12 @@ arrays and are indexed from ``x``; ``params`` is the same tuple in every call::
 ``max_{u,d} |f_k|``); too small a bound makes the scheme unstable, a loose one only diffuses more
 and shortens the time step. Put the functions at module level in a file of their own: the
 compiled kernel is cached under a hash of that file (``reach.specialize``).
+
+A system built for one grid, with its data tabulated per node (``testbed.rlv_systems``), may
+also pass ``block_hamiltonian=`` and ``block_dissipation=`` (``reach.dynamics``): the solver then
+hands it a block of grid lines at a time, so it reads its tables once per block and loops over
+its controls outside a loop over the nodes, which vectorises. They must equal the pointwise
+functions at every node.
 """
 
 from reach.systems.air3d import Air3D
