@@ -20,8 +20,8 @@ for sixd) minus a second one. The real grid is measured after that (median of --
 when one solve takes under 10 s, else once). ``--grid N`` or ``--grid N,N,...``
 (repeatable: one per problem of the case, fast then slow) overrides the grids;
 ``--scenario`` the scenario (default: the schema's defaults, the paper's flight domain).
-The paper cases also report the solve's process CPU time (all threads; on a shared machine the
-wall time includes waiting for a core), and with ``--pointwise`` the same solve with the
+The paper cases and sixd also report the solve's process CPU time (all threads; on a shared machine the
+wall time includes waiting for a core), sixd the nodes inside its basin (V <= 0), and with ``--pointwise`` the same solve with the
 system's pointwise functions in place of its block functions (the solver's generic path, the
 one every step took before the block functions), its time and its difference (max |dV| and the
 nodes on the other side of 0; both 0 when the block functions equal the pointwise ones).
@@ -65,7 +65,7 @@ def _parse():
     p.add_argument("--grid", action="append", help="envelope cases: grid of the case's next problem (N or N,N,...)")
     p.add_argument("--scenario", help="envelope cases: scenario file (default: the schema's defaults)")
     p.add_argument("--pointwise", action="store_true",
-                   help="paper cases: also solve with the system's pointwise functions (no block functions)")
+                   help="paper cases and sixd: also solve with the system's pointwise functions (no block functions)")
     return p.parse_args()
 
 
@@ -313,8 +313,17 @@ def _measure(name, problem, repeats, pointwise=False):
         return {"fast": (env.meta["timings"]["fast_s"], env.fast, {}),
                 "slow": (env.meta["timings"]["slow_s"], env.slow, {})}
     if name == "sixd":
+        cpu = time.process_time()
         vf, seconds = envelope.compute_sixd(problem, _quiet)
-        return {"sixd": (seconds, vf, {})}
+        extra = dict(cpu_seconds=time.process_time() - cpu, inside_nodes=int((vf.values <= 0).sum()))  # inside: V <= 0
+        if pointwise:
+            cpu = time.process_time()
+            p_vf, p_seconds = _sixd_pointwise(problem)
+            extra["pointwise"] = dict(seconds=p_seconds, cpu_seconds=time.process_time() - cpu,
+                                      speedup=p_seconds / seconds,
+                                      max_abs_difference=float(np.abs(vf.values - p_vf.values).max()),
+                                      set_disagreements=int(((vf.values <= 0) != (p_vf.values <= 0)).sum()))
+        return {"sixd": (seconds, vf, extra)}
     a, k = _intercepted(problem, 1 if name == "fast-paper" else 2)
     seconds, cpu, vf = _timed_solves(a, k, repeats)
     extra = dict(cpu_seconds=cpu)
@@ -328,6 +337,23 @@ def _measure(name, problem, repeats, pointwise=False):
                                   max_abs_difference=float(np.abs(vf.values - p_vf.values).max()),
                                   set_disagreements=int(((sense * vf.values >= 0) != (sense * p_vf.values >= 0)).sum()))
     return {name.split("-")[0]: (seconds, vf, extra)}
+
+
+def _sixd_pointwise(problem):
+    """envelope.compute_sixd with the 6D system's pointwise functions only (the solver's
+    generic path, the baseline of its block functions): (value function, seconds)."""
+    from testbed import envelope
+
+    class Pointwise(envelope.SixDRLV):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.block_hamiltonian = self.block_dissipation = None
+
+    envelope.SixDRLV, block = Pointwise, envelope.SixDRLV
+    try:
+        return envelope.compute_sixd(problem, _quiet)
+    finally:
+        envelope.SixDRLV = block
 
 
 def _grid_override(texts, case):
@@ -346,7 +372,7 @@ def run_envelope_case(name, grid_texts, repeats, scenario_path, pointwise=False)
     passes = []
     for _ in range(2):  # the first pass compiles (system set-up and solver kernels), the second does not
         start = time.perf_counter()
-        _measure(name, tiny, 1)
+        _measure(name, tiny, 1, pointwise)
         passes.append(time.perf_counter() - start)
     start = time.perf_counter()
     measured = _measure(name, _envelope_problem(case, scenario_path, _grid_override(grid_texts, case)), repeats,

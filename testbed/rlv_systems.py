@@ -775,6 +775,82 @@ def _sixd_dissipation(x, params, k):
     return bound
 
 
+@nb.njit(**_JIT)
+def _sixd_block_live(xs, live):
+    """Whether a block's fixed axes (h, x, y, V) are inside the live box."""
+    return _inside(xs[0, 0], live, 0) & _inside(xs[1, 0], live, 1) & _inside(xs[2, 0], live, 2) & _inside(xs[3, 0], live, 3)
+
+
+@nb.njit(**_JIT)
+def _sixd_block_hamiltonian(idx, count, n, xs, ps, params, work, out):
+    """`_sixd_hamiltonian` over a block of psi lines (h, x, y, V fixed, gamma by line): the
+    aero tables are the block's, so the search over alphas is the outer loop and the whole
+    block the inner one (each node's best bank for positive and negative lift in work)."""
+    live, s = params[LIVE_SIXD], params[0]
+    size = count * n
+    if not _sixd_block_live(xs, live):
+        out[:size] = 0.0
+        return
+    sign, cmax, smax, tmax = s[0], s[8], s[9], s[10]
+    i, j = idx[0], idx[3]
+    lift, drag, g, w = params[1], params[2], params[3][i], params[5][i]
+    jac_h, jac_x, jac_y = params[12][i], params[13][idx[1]], params[14][idx[2]]
+    v = xs[3, 0]
+    up, down, best = work[0], work[1], work[2]
+    for m in range(size):
+        cg = math.cos(xs[4, m])
+        a, b = sign * ps[4, m] / v, sign * ps[5, m] / (v * cg)
+        up[m] = _bank_best(a, b, cmax, smax, tmax)[0]
+        down[m] = _bank_best(-a, -b, cmax, smax, tmax)[0]
+        best[m] = -1e300
+    for k in range(lift.shape[2]):
+        lm, dm = lift[i, j, k], drag[i, j, k]
+        if lm >= 0.0:
+            for m in range(size):
+                best[m] = max(best[m], -sign * ps[3, m] * dm + lm * up[m])
+        else:
+            for m in range(size):
+                best[m] = max(best[m], -sign * ps[3, m] * dm + -lm * down[m])
+    for m in range(size):
+        sg, cg = math.sin(xs[4, m]), math.cos(xs[4, m])
+        ph, px, py = ps[0, m] * jac_h, ps[1, m] * jac_x, ps[2, m] * jac_y
+        rest = (ph * v * sg + px * v * cg * math.cos(xs[5, m]) + py * v * cg * math.sin(xs[5, m])
+                - ps[3, m] * g * sg - ps[4, m] * g * cg / v)
+        out[m] = rest + _wind_term(sign, px, py, w) + sign * best[m]
+    _zero_ended_in_block(size, n, xs, live, out)
+
+
+@nb.njit(**_JIT)
+def _sixd_block_dissipation(idx, count, n, xs, params, out):
+    """`_sixd_dissipation` over a block: the V, gamma and psi bounds (a search over alphas)
+    once per gamma line, the h, x, y bounds per node."""
+    live, s = params[LIVE_SIXD], params[0]
+    size = count * n
+    if not _sixd_block_live(xs, live):
+        out[:, :size] = 0.0
+        return
+    i, j = idx[0], idx[3]
+    lift, drag, g, w = params[1], params[2], params[3][i], params[5][i]
+    jac_h, jac_x, jac_y = params[12][i], params[13][idx[1]], params[14][idx[2]]
+    v = xs[3, 0]
+    wx, wy = max(abs(w[0]), abs(w[1])), max(abs(w[2]), abs(w[3]))
+    for line in range(count):
+        off = line * n
+        sg, cg = math.sin(xs[4, off]), math.cos(xs[4, off])
+        b3 = b4 = b5 = 0.0
+        for a in range(lift.shape[2]):
+            lm = lift[i, j, a]
+            b3 = max(b3, abs(drag[i, j, a] + g * sg))
+            b4 = max(b4, abs(lm - g * cg) / v, abs(lm * s[8] - g * cg) / v)
+            b5 = max(b5, abs(lm) * s[9] / (v * cg))
+        for m in range(off, off + n):
+            out[0, m] = abs(v * sg) * jac_h
+            out[1, m] = (v * cg * abs(math.cos(xs[5, m])) + wx) * jac_x
+            out[2, m] = (v * cg * abs(math.sin(xs[5, m])) + wy) * jac_y
+            out[3, m], out[4, m], out[5, m] = b3, b4, b5
+    _zero_ended_in_block(size, n, xs, live, out)
+
+
 class SixDRLV(System):
     """The full point-mass model (h, x, y, V, gamma, psi) in ft, ft, ft, ft/s, rad, rad,
     psi periodic, on a given grid; wind_box (n_h, 4) the wind bound at each h node;
@@ -799,4 +875,5 @@ class SixDRLV(System):
                             stretch_ft=[float(v) for v in stretch_ft]),
             dynamics=_sixd_dynamics, hamiltonian=_sixd_hamiltonian,
             optimal_control=_sixd_optimal_control, optimal_disturbance=_worst_wind,
-            dissipation=_sixd_dissipation)
+            dissipation=_sixd_dissipation, block_hamiltonian=_sixd_block_hamiltonian,
+            block_dissipation=_sixd_block_dissipation)

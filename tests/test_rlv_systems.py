@@ -151,9 +151,10 @@ def _block_columns(grid, j0, count, idx):
     return xs
 
 
-def _assert_block_functions_match_pointwise(system, grid, lines):
+def _assert_block_functions_match_pointwise(system, grid, lines, rel=0.0):
     """Every block of `lines` lines (and the short last one): the block functions equal the
-    pointwise Hamiltonian and dissipation at each node, for random costates."""
+    pointwise Hamiltonian and dissipation at each node, for random costates (to `rel`: the
+    compiler may contract a multiply-add differently in the two)."""
     n, n_mid = grid.shape[-1], grid.shape[-2]
     ended = 0
     for outer in np.ndindex(*grid.shape[:-2]):
@@ -161,15 +162,15 @@ def _assert_block_functions_match_pointwise(system, grid, lines):
             count = min(lines, n_mid - j0)
             idx = np.array(outer + (j0, 0), np.int64)
             xs = _block_columns(grid, j0, count, idx)
-            ps = RNG.normal(size=xs.shape) * np.array([1e-3, 1e-2, 1e-2, 1.0][:grid.ndim])[:, None]
+            ps = RNG.normal(size=xs.shape) * np.array([1e-3, 1e-2, 1e-2, 1.0, 1.0, 1.0][:grid.ndim])[:, None]
             h, alpha = np.full(count * n, np.nan), np.full((grid.ndim, count * n), np.nan)
             system.block_hamiltonian(idx, count, n, xs, ps, system.params, np.empty_like(xs), h)
             system.block_dissipation(idx, count, n, xs, system.params, alpha)
             for j in range(count * n):
                 x, p = xs[:, j].copy(), ps[:, j].copy()
-                assert h[j] == system.hamiltonian(x, p, system.params)
+                assert h[j] == pytest.approx(system.hamiltonian(x, p, system.params), rel=rel, abs=0.0)
                 for k in range(grid.ndim):
-                    assert alpha[k, j] == system.dissipation(x, system.params, k)
+                    assert alpha[k, j] == pytest.approx(system.dissipation(x, system.params, k), rel=rel, abs=0.0)
                 ended += h[j] == 0.0 and not alpha[:, j].any()
     return ended
 
@@ -193,6 +194,18 @@ def test_slow_block_functions_equal_the_pointwise_ones():
     for mode in ("max", "min"):
         system = SlowRLV(grid, combos, wind, control_mode=mode, live=live, stretch_ft=(800.0, 300.0, 500.0))
         assert _assert_block_functions_match_pointwise(system, grid, lines=3) > 0
+
+
+def test_sixd_block_functions_equal_the_pointwise_ones():
+    grid = Grid([0.0, to_grid(-1e4, 300.0), to_grid(-1e4, 500.0), 150 * FPS_PER_KT, -0.6, -math.pi],
+                [to_grid(3000.0, 800.0), to_grid(1e4, 300.0), to_grid(1e4, 500.0), 300 * FPS_PER_KT, 0.3, math.pi],
+                (4, 4, 4, 4, 7, 6), periodic=(5,))
+    wind = np.tile([-20.0, 4.0, -3.0, 15.0], (4, 1))
+    live = [grid.coordinate_vectors[0][1], 1e9, to_grid(-5e3, 300.0), 1e9, to_grid(-2e3, 500.0), 1e9,
+            0.0, 275 * FPS_PER_KT, -0.5, 0.2, -4.0, 4.0]  # cuts every axis but psi
+    for mode in ("max", "min"):
+        system = SixDRLV(PM, grid, ALPHA, MU, wind, control_mode=mode, live=live, stretch_ft=(800.0, 300.0, 500.0))
+        assert _assert_block_functions_match_pointwise(system, grid, lines=3, rel=1e-14) > 0
 
 
 def test_solves_with_the_block_and_the_pointwise_functions_agree_bit_for_bit():
