@@ -9,7 +9,10 @@ Channels (JSON messages, one JSON Schema each, schema encoding "jsonschema"):
 Fields are flat numbers and booleans, so Foxglove plots them directly (`/state.h_ft`).
 Angles are in degrees and speed is also in knots in the messages only, for people reading
 plots; the code keeps rad and ft/s. JSON has no NaN: a non-finite value is left out of its
-message (margin without an envelope), which Foxglove plots as a gap. log_time and
+message (margin without an envelope), which Foxglove plots as a gap. The row topics'
+messages are encoded by orjson (a few us per row, where the json module took about 25);
+the few events by the json module, which refuses a NaN (allow_nan=False) where orjson
+would write null. log_time and
 publish_time are the simulation time in ns. Chunks are zstd-compressed. One metadata
 record, "glideback", holds the record's metadata (values as strings, JSON for non-strings).
 
@@ -31,6 +34,7 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+import orjson
 import zstandard
 
 from testbed.record import EVENT_KINDS, sim_time_ns
@@ -139,26 +143,18 @@ class McapRunWriter:
         t, event_t = rec.t[rows], np.array([e.t for e in events], dtype=float)
         if not (np.all(np.isfinite(t)) and np.all(t >= 0.0) and np.all(event_t >= 0.0)):
             raise ValueError("MCAP log times must be finite simulation times >= 0 s")
-        ns, event_ns = sim_time_ns(t).tolist(), sim_time_ns(event_t).tolist()
-        # Each event goes after the rows at or before its time.
-        event_at = np.searchsorted(t, event_t, side="right").tolist() + [len(rows) + 1]
-        # One batch in file order: per row its four messages, each event before the
-        # first row later than it.
-        channels, times, sequences, datas = [], [], [], []
-        row_channels = [self._channels[topic] for topic in ROW_TOPICS]
-        event_channel, k = self._channels["/events"], 0
-        for j, (row, sequence) in enumerate(zip(self._row_messages(rows), rows.tolist())):
-            while event_at[k] <= j:
-                channels.append(event_channel), times.append(event_ns[k]), sequences.append(self._next_event + k)
-                datas.append(_event_json(events[k]))
-                k += 1
-            channels += row_channels
-            times += (ns[j],) * len(row)
-            sequences += (sequence,) * len(row)
-            datas += row
-        for k in range(k, len(events)):
-            channels.append(event_channel), times.append(event_ns[k]), sequences.append(self._next_event + k)
-            datas.append(_event_json(events[k]))
+        # One batch in file order: per row its four messages (sequence: the row index),
+        # each event (sequence: its index) before the first row later than it.
+        per_row = len(ROW_TOPICS)
+        datas = self._row_messages(rows)
+        channels = np.tile([self._channels[topic] for topic in ROW_TOPICS], len(rows))
+        times, sequences = np.repeat(sim_time_ns(t), per_row), np.repeat(rows, per_row)
+        at = per_row * np.searchsorted(t, event_t, side="right")
+        channels = np.insert(channels, at, self._channels["/events"])
+        times = np.insert(times, at, sim_time_ns(event_t))
+        sequences = np.insert(sequences, at, self._next_event + np.arange(len(events)))
+        for k in reversed(range(len(events))):  # from the last, so that earlier positions hold
+            datas.insert(int(at[k]), _event_json(events[k]))
         self._writer.add_messages(channels, times, sequences, datas)
         if len(rows):
             self._next_row = int(rows[-1]) + self.every
@@ -179,7 +175,10 @@ class McapRunWriter:
             "/wind": {"t": rec.t[rows], "wx_fps": rec.wind[rows, 0], "wy_fps": rec.wind[rows, 1]},
             "/envelope": {"t": rec.t[rows], "margin": rec.margin[rows], "inside": rec.inside[rows]},
         }
-        return list(zip(*(_encode(columns[topic]) for topic in ROW_TOPICS)))
+        messages = [None] * (len(ROW_TOPICS) * len(rows))  # the rows' messages in file order
+        for i, topic in enumerate(ROW_TOPICS):
+            messages[i::len(ROW_TOPICS)] = _encode(columns[topic])
+        return messages
 
     def close(self, error=None):
         """Write what is left and finalize the file: under `path` if error is None, else
@@ -208,22 +207,16 @@ def write_mcap(path, record, every=1):
 
 
 def _encode(columns):
-    """JSON bytes per row of a dict of equal-length columns (numbers or booleans);
-    non-finite numbers left out. Rows with only finite numbers are formatted from a
-    template (float repr is JSON's number format), the rest go through json."""
-    names, arrays = list(columns), [np.asarray(c) for c in columns.values()]
-    flags = [a.dtype == bool for a in arrays]
-    template = "{" + ",".join(f'"{n}":%s' if b else f'"{n}":%r' for n, b in zip(names, flags)) + "}"
-    values = [["true" if v else "false" for v in a.tolist()] if b else a.tolist() for a, b in zip(arrays, flags)]
-    numbers = [a for a, b in zip(arrays, flags) if not b]
-    finite = np.logical_and.reduce([np.isfinite(a) for a in numbers]) if numbers else np.ones(len(arrays[0]), bool)
-    out = []
-    for ok, row in zip(finite.tolist(), zip(*values)):
-        if ok:
-            out.append((template % row).encode())
-        else:
-            msg = {k: (v == "true" if b else v) for k, v, b in zip(names, row, flags) if b or math.isfinite(v)}
-            out.append(_dumps(msg).encode())
+    """JSON bytes per row of a dict of equal-length columns (numbers or booleans), by
+    orjson (floats in their shortest round-trip form, as repr); a non-finite number is
+    left out of its row's message (orjson would write it as null)."""
+    names, arrays = tuple(columns), [np.asarray(c) for c in columns.values()]
+    rows = list(zip(*(a.tolist() for a in arrays)))
+    dumps = orjson.dumps
+    out = [dumps(dict(zip(names, row))) for row in rows]
+    finite = np.logical_and.reduce([np.isfinite(a) for a in arrays if a.dtype != bool])
+    for i in np.flatnonzero(~finite).tolist():
+        out[i] = dumps({k: v for k, v in zip(names, rows[i]) if isinstance(v, bool) or math.isfinite(v)})
     return out
 
 
@@ -249,7 +242,9 @@ def _describe(error):
 MAGIC = b"\x89MCAP0\r\n"
 _HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _MESSAGE_INDEX, _CHUNK_INDEX = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08
 _STATISTICS, _METADATA, _METADATA_INDEX, _SUMMARY_OFFSET, _DATA_END = 0x0B, 0x0C, 0x0D, 0x0E, 0x0F
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log time, publish time
+# A Message record's fields before its data, packed (31 bytes).
+_MESSAGE_HEAD = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+                          ("log_time", "<u8"), ("publish_time", "<u8")])
 
 
 def _string(text):
@@ -274,7 +269,7 @@ class _Writer:
         self._pos, self._crc = 0, 0
         self._schemas, self._channels, self._chunk_indexes, self._metadata_indexes = [], [], [], []
         self._counts, self._count, self._start, self._end = {}, 0, 0, 0
-        self._compressor = zstandard.ZstdCompressor()
+        self._compressor = zstandard.ZstdCompressor(level=1)  # on these JSON rows: faster than the default 3, and smaller
         self._new_chunk()
         self._write(MAGIC + _record(_HEADER, _string("") + _string("glideback")))
 
@@ -284,7 +279,8 @@ class _Writer:
         self._crc = zlib.crc32(data, self._crc)
 
     def _new_chunk(self):
-        self._chunk, self._index = bytearray(), {c: [] for c in range(1, len(self._channels) + 1)}
+        # the chunk's records, and per batch added to it: (channel ids, log times, offsets in the chunk)
+        self._chunk, self._index = bytearray(), []
 
     def register_schema(self, name, encoding, data):
         record = _record(_SCHEMA, struct.pack("<H", len(self._schemas) + 1) + _string(name) + _string(encoding)
@@ -299,7 +295,6 @@ class _Writer:
                          + _string(message_encoding) + _string_map({}))
         self._channels.append(record)
         self._counts[channel_id] = 0
-        self._index[channel_id] = []
         self._write(record)
         return channel_id
 
@@ -309,35 +304,43 @@ class _Writer:
         self._write(record)
 
     def add_messages(self, channels, times, sequences, datas):
-        """Append messages (equal-length lists: channel id, log time = publish time in ns,
-        sequence, data bytes), in file order, to the chunk; a full chunk is written."""
-        chunk, index, pack, size = self._chunk, self._index, _MESSAGE_HEAD.pack, self._chunk_size
-        for channel_id, t, sequence, data in zip(channels, times, sequences, datas):
-            index[channel_id].append((t, len(chunk)))
-            chunk += pack(_MESSAGE, 22 + len(data), channel_id, sequence, t, t)
-            chunk += data
-            if len(chunk) >= size:
+        """Append messages (equal-length: integer arrays of channel ids, log time = publish
+        time in ns and sequences, a list of data bytes), in file order, to the chunk; the
+        chunk is written as soon as it holds chunk_size bytes or more."""
+        n = len(datas)
+        head = np.empty(n, _MESSAGE_HEAD)
+        lengths = np.fromiter(map(len, datas), np.int64, n)
+        head["opcode"], head["length"], head["channel"] = _MESSAGE, _MESSAGE_HEAD.itemsize - 9 + lengths, channels
+        head["sequence"], head["log_time"], head["publish_time"] = sequences, times, times
+        heads, size = head.tobytes(), _MESSAGE_HEAD.itemsize
+        ends = np.cumsum(size + lengths)  # each record's end in the batch, bytes
+        first = 0
+        while first < n:
+            done = int(ends[first - 1]) if first else 0
+            # the records up to the first that ends chunk_size bytes or more into the chunk
+            stop = min(int(np.searchsorted(ends, done + self._chunk_size - len(self._chunk))), n - 1) + 1
+            starts = ends[first:stop] - (size + lengths[first:stop]) - done + len(self._chunk)
+            self._index.append((channels[first:stop], times[first:stop], starts))
+            self._chunk += b"".join([part for i in range(first, stop) for part in (heads[i * size:(i + 1) * size], datas[i])])
+            if len(self._chunk) >= self._chunk_size:
                 self._finish_chunk()
-                chunk, index = self._chunk, self._index
+            first = stop
 
     def _finish_chunk(self):
         if not self._chunk:
             return
         records = bytes(self._chunk)
         compressed = self._compressor.compress(records)
-        entries = [e for e in self._index.values() if e]
-        start, end = min(t for e in entries for t, _o in e), max(t for e in entries for t, _o in e)
-        for channel_id, e in self._index.items():
-            self._counts[channel_id] += len(e)
+        channels, times, starts = (np.concatenate(parts) for parts in zip(*self._index))
+        start, end = int(times.min()), int(times.max())
         offset = self._pos
         self._write(_record(_CHUNK, struct.pack("<QQQI", start, end, len(records), zlib.crc32(records))
                             + _string("zstd") + struct.pack("<Q", len(compressed)) + compressed))
         length, index_start, index_offsets = self._pos - offset, self._pos, {}
-        for channel_id in sorted(self._index):
-            entries = self._index[channel_id]
-            if not entries:
-                continue
-            flat = struct.pack(f"<{2 * len(entries)}Q", *(v for entry in entries for v in entry))
+        for channel_id in np.unique(channels).tolist():
+            mine = channels == channel_id
+            self._counts[channel_id] += int(np.count_nonzero(mine))
+            flat = np.column_stack([times[mine], starts[mine]]).astype("<u8").tobytes()  # (log time, offset) pairs
             index_offsets[channel_id] = self._pos
             self._write(_record(_MESSAGE_INDEX, struct.pack("<HI", channel_id, len(flat)) + flat))
         offsets = b"".join(struct.pack("<HQ", c, o) for c, o in index_offsets.items())
@@ -345,10 +348,9 @@ class _Writer:
                                            + struct.pack("<I", len(offsets)) + offsets
                                            + struct.pack("<Q", self._pos - index_start) + _string("zstd")
                                            + struct.pack("<QQ", len(compressed), len(records))))
-        count = sum(len(e) for e in self._index.values())
         self._start = start if self._count == 0 else min(self._start, start)
         self._end = max(self._end, end)
-        self._count += count
+        self._count += len(channels)
         self._new_chunk()
 
     def finish(self):
