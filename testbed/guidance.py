@@ -76,7 +76,7 @@ class Approach:
         return h_tangent + (x_tangent - x) * slope_gs, -slope_gs, 0.0
 
     def __call__(self, sample):
-        h, x, y, v, gamma, _psi = sample.state
+        h, x, y, v, gamma, _psi = sample.state.tolist()  # Python floats: numpy scalars make the arithmetic slow
         v_h = max(math.hypot(sample.xdot, sample.ydot), 1.0)
         h_ref, slope, curvature = self.reference_path(x, v_h)
         gamma_cmd = math.atan(slope) + (h_ref - h) / (v_h * self.tau_path_s)

@@ -63,6 +63,13 @@ _CLEARANCE_FT = 1.0
 _get = jsbsim.FGPropertyNode.get_double_value  # unbound: map(_get, nodes) reads a node list fastest
 
 
+def _contact(values):
+    """Whether the values of the _READ properties show a gear or structure contact (the
+    Sample's main_wow, nose_wow or structure_contact)."""
+    wow0, wow1, wow2, s3, s4, s5, s6 = values[17:24]
+    return wow0 > 0.5 or wow1 > 0.5 or wow2 > 0.5 or s3 + s4 + s5 + s6 > 0.5
+
+
 class Sample(NamedTuple):
     """One instant of a flight. state = (h, x, y, V, gamma, psi) in ft, ft, ft, ft/s,
     rad, rad (runway frame, V/gamma/psi air-relative); angles in rad; sink rate ft/s
@@ -269,8 +276,9 @@ class RLVSim:
 
         While every contact point is higher than it can descend in n steps, the steps
         run back to back with nothing read in between (the cheap path, most of a flight);
-        nearer the ground every step is read, so that the first contact is caught on the
-        step it happens and interpolated from the step before."""
+        nearer the ground every step's properties are read, so that the first contact is
+        caught on the step it happens and interpolated from the step before (a Sample is
+        made only of the steps that need one: the last, and those two at a contact)."""
         fdm, clock = self.fdm, time.perf_counter
         if self._clear_of_ground(n):
             t0 = clock()
@@ -281,18 +289,22 @@ class RLVSim:
             self.jsbsim_s += clock() - t0
             self._last = self.read()
             return self._last
+        nodes, before = self._nodes, None  # before: the properties of the step before, None for self._last
         for _ in range(n):
             t0 = clock()
             ok = fdm.run()
             self.jsbsim_s += clock() - t0
             if not ok:
                 raise RuntimeError("JSBSim stopped the simulation")
-            now = self.read()
-            if (now.main_wow or now.nose_wow or now.structure_contact) and self.touchdown is None:
-                self.touchdown = self._interpolate_touchdown(self._last, now)
+            values = tuple(map(_get, nodes))
+            if self.touchdown is None and _contact(values):
+                now = self._sample(values)
+                self.touchdown = self._interpolate_touchdown(self._last if before is None else self._sample(before), now)
                 self._last = now
                 return now
-            self._last = now
+            before = values
+        if before is not None:
+            self._last = self._sample(before)
         return self._last
 
     def _clear_of_ground(self, n):
@@ -318,8 +330,12 @@ class RLVSim:
 
     def read(self):
         """The current Sample, computed from JSBSim's properties."""
+        return self._sample(map(_get, self._nodes))
+
+    def _sample(self, values):
+        """The Sample of the values of the _READ properties, in their order."""
         (lat, lon, alt, vn, ve, vd, wn, we, wd, vt, alpha, bank, beta, nz, mach,
-         agl0, agl1, wow0, wow1, wow2, s3, s4, s5, s6, t) = map(_get, self._nodes)
+         agl0, agl1, wow0, wow1, wow2, s3, s4, s5, s6, t) = values
         frame = self.frame
         x, y, _h = frame.position(lat, lon, alt)
         an, ae, ad = vn - wn, ve - we, vd - wd
