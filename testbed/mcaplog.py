@@ -207,16 +207,19 @@ def write_mcap(path, record, every=1):
 
 
 def _encode(columns):
-    """JSON bytes per row of a dict of equal-length columns (numbers or booleans), by
-    orjson (floats in their shortest round-trip form, as repr); a non-finite number is
-    left out of its row's message (orjson would write it as null)."""
+    """JSON bytes per row of a dict of equal-length columns (numbers or booleans). orjson
+    writes each column at once (floats in their shortest round-trip form, as repr; true,
+    false), and each row fills a template with its values; a row with a non-finite number
+    is written from a dict without it (orjson would write it as null)."""
     names, arrays = tuple(columns), [np.asarray(c) for c in columns.values()]
-    rows = list(zip(*(a.tolist() for a in arrays)))
-    dumps = orjson.dumps
-    out = [dumps(dict(zip(names, row))) for row in rows]
+    if not len(arrays[0]):
+        return []
+    template = ("{" + ",".join(f'"{name}":%s' for name in names) + "}").encode()
+    out = [template % row for row in zip(*(orjson.dumps(a.tolist())[1:-1].split(b",") for a in arrays))]
     finite = np.logical_and.reduce([np.isfinite(a) for a in arrays if a.dtype != bool])
     for i in np.flatnonzero(~finite).tolist():
-        out[i] = dumps({k: v for k, v in zip(names, rows[i]) if isinstance(v, bool) or math.isfinite(v)})
+        row = zip(names, (a[i].item() for a in arrays))
+        out[i] = orjson.dumps({k: v for k, v in row if isinstance(v, bool) or math.isfinite(v)})
     return out
 
 
