@@ -10,11 +10,11 @@ Fields are flat numbers and booleans, so Foxglove plots them directly (`/state.h
 Angles are in degrees and speed is also in knots in the messages only, for people reading
 plots; the code keeps rad and ft/s. JSON has no NaN: a non-finite value is left out of its
 message (margin without an envelope), which Foxglove plots as a gap. The row topics'
-messages are encoded by orjson (a few us per row, where the json module took about 25);
+messages are encoded by orjson (a few us per row, where the json module took about 25),
 the few events by the json module, which refuses a NaN (allow_nan=False) where orjson
-would write null. log_time and
-publish_time are the simulation time in ns. Chunks are zstd-compressed. One metadata
-record, "glideback", holds the record's metadata (values as strings, JSON for non-strings).
+would write null. log_time and publish_time are the simulation time in ns. Chunks are
+zstd-compressed. One metadata record, "glideback", holds the record's metadata (values as
+strings, JSON for non-strings).
 
 Files: the writer writes `<path>.part` and renames it on close, so a file under the final
 name is always complete. If the `with` block raises, the writer still writes the rows
