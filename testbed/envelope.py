@@ -64,7 +64,7 @@ from testbed.vehicle import load_vehicle
 from testbed.winds import load_profile
 
 FORMAT_VERSION = 2
-_TESTBED_FILES = ("envelope.py", "rlv_systems.py", "constraints.py", "pointmass.py", "aero.py", "atmosphere.py", "winds.py")
+_TESTBED_FILES = ("energy_slow.py", "envelope.py", "rlv_systems.py", "constraints.py", "pointmass.py", "aero.py", "atmosphere.py", "winds.py")
 
 
 def code_version():
@@ -283,6 +283,26 @@ def _domain_slow(problem, h, x, y, touchdown, ceiling_ft, dh):
 
 # The envelope ------------------------------------------------------------------------------------
 
+def energy_read_args(env):
+    """The arguments after `states` of testbed.energy_slow.reads for an envelope whose slow
+    value has a speed axis (slow_by_height_speed)."""
+    from testbed import energy_slow as es
+    meta, slow = env.meta, env.slow
+    stretch = meta["stretch"]
+    scales = [tuple(stretch[k]) for k in ("h", "x", "y")] + [(0.0, 0.0), (0.0, 0.0)]
+    levels = np.array(slow.metadata["levels_ft"], dtype=np.float64)
+    pm, alpha_hi, max_sink = flare_limit(meta["flare"])
+    lim = meta["limits"]
+    gammas, mus = es.controls()
+    table = meta["wind_bound_table"]
+    fmaps = np.array([stretch["fast_h"][0], stretch["gamma"][0], stretch["gamma"][1]])
+    values = np.ascontiguousarray(slow.values)
+    return (values, levels, es_axes(slow.grid, scales), pm, queries.lookup_args(env.fast), fmaps, gammas, mus,
+            np.array([lim["min_alpha_rad"], alpha_hi, lim["min_speed_fps"], lim["max_speed_fps"], max_sink]),
+            np.array(table["altitude_ft"], float), np.array(table["bounds"], float),
+            np.array([lim["min_x_ft"], lim["max_x_ft"], lim["max_abs_y_ft"], lim["x_tol_ft"], lim["y_tol_ft"]]))
+
+
 def flare_limit(record):
     """(point-mass params, alpha_max rad, max sink ft/s) for testbed.queries.flare_margin
     from an envelope's meta["flare"]."""
@@ -311,6 +331,9 @@ class Envelope:
         # reach-avoid: the slow value is read on its height levels along the flight path
         # (testbed.queries); the paper's slow value is interpolated in h
         self._by_height = "marched_in" in slow.metadata
+        self._speed_axis = bool(slow.metadata.get("speed_axis", False))
+        if self._speed_axis:
+            self._energy_args = energy_read_args(self)
         if self._by_height:
             table = self.meta["wind_bound_table"]
             self._slow_args = (queries.lookup_args(slow), to_physical(slow.grid.coordinate_vectors[0], *self._maps[0]),
@@ -339,6 +362,13 @@ class Envelope:
             if self.sixd is None:
                 raise ValueError("this envelope has no 6D value function")
             return -self.sixd.value(self.grid_state(s))  # the 6D check is reach-avoid: inside is V <= 0
+        if self._speed_axis:
+            states = np.ascontiguousarray(np.atleast_2d(s), dtype=np.float64)
+            fast = self._fast_sign * self.fast.value(self.grid_state(states, gamma=True)[:, [0, 3, 4]])
+            fast = np.minimum(fast, queries.flare_margins(states, *self._flare))
+            from testbed import energy_read
+            margin = np.minimum(fast, energy_read.reads(states, *self._energy_args))
+            return float(margin[0]) if s.ndim == 1 else margin
         if s.ndim == 1:
             (sh, _), (sx, _), (sy, _), (sg, cg) = self._maps[0], self._maps[1], self._maps[2], self._gamma_map
             fh = self._fast_h_map[0]
@@ -622,7 +652,9 @@ def compute(problem, progress=print):
              f"{timings['fast_s']:.2f} s wall")
 
     started = time.perf_counter()
-    if reach_avoid:
+    if reach_avoid and spec.get("slow_speed_axis", False):
+        slow = slow_by_height_speed(problem, fast, progress)
+    elif reach_avoid:
         slow = slow_by_height(problem, fast, progress)
     else:
         grid = slow_grid(problem, False)
@@ -653,6 +685,9 @@ def compute(problem, progress=print):
                 wind_bound_table=dict(zip(("altitude_ft", "bounds"), (a.tolist() for a in problem.wind.bound_table(
                     problem.wind_bound_sigmas)))))
     if reach_avoid:
+        tx, ty, _tp = tolerances(problem.touchdown)
+        meta["limits"] = dict(min_alpha_rad=d.min_alpha_rad, min_speed_fps=d.min_speed_fps, max_speed_fps=d.max_speed_fps,
+                              min_x_ft=d.min_x_ft, max_x_ft=d.max_x_ft, max_abs_y_ft=d.max_abs_y_ft, x_tol_ft=tx, y_tol_ft=ty)
         meta["flare"] = dict(point_mass={k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in pm._asdict().items()},
                              alpha_max_rad=d.max_alpha_rad, max_sink_fps=problem.touchdown.max_sink_fps)
     return Envelope(fast, slow, sixd, meta)
@@ -744,6 +779,83 @@ def slow_by_height(problem, fast_vf, progress=print):
                     system=dict(name="rlv-glide-bands", control_mode="min"),
                     code_version=f"{reach.__version__}+{PACKAGE_DIGEST[:12]}")
     return reach.ValueFunction(grid, values, metadata)
+
+
+def fast_maps(problem):
+    """[s_h, s_gamma, c_gamma] of the fast grid's stretch (testbed.energy_slow lookups)."""
+    (s_h, _c), (s_g, c_g) = stretches(problem, ("h", "gamma"), True, stretch_gamma=True)
+    return np.array([s_h, s_g, c_g])
+
+
+def slow_by_height_speed(problem, fast_vf, progress=print):
+    """The energy-aware reach-avoid slow value function (testbed.energy_slow) on the grid
+    (h, x, y, psi, V): the slow grid's (h, x, y, psi) and a V axis (energy_slow.speed_axis),
+    marched upward from the touchdown box and speed band at h = 0 with the slow grid's h
+    levels as the band tops (so that a reading between levels is exactly the march's step).
+    Positive outside, in the touchdown box's tolerances (speed terms in max_sink_fps)."""
+    from testbed import energy_slow as es
+    d, t = problem.domain, problem.touchdown
+    grid4 = slow_grid(problem, True)
+    scales = stretches(problem, ("h", "x", "y", "psi"), True)
+    v_lo, v_step, n_v = es.speed_axis(d, t)
+    v_nodes = v_lo + v_step * np.arange(n_v)
+    grid = reach.Grid(list(grid4.lo) + [v_lo], list(grid4.hi) + [v_lo + v_step * (n_v - 1)], grid4.shape + (n_v,),
+                      periodic=(3,))
+    _h, x, y, psi = (m[0] for m in physical_mesh(grid4, scales))
+    tx, ty, _tp = tolerances(t)
+    box = _touchdown_box(t, x, y, psi)[..., None]
+    speed = np.minimum(v_nodes - t.min_speed_fps, t.max_speed_fps - v_nodes) / t.max_sink_fps
+    constraint3 = -np.minimum.reduce(np.broadcast_arrays((x - d.min_x_ft) / tx, (d.max_x_ft - x) / tx,
+                                                         (d.max_abs_y_ft - np.abs(y)) / ty))
+    shape3 = grid4.shape[1:]
+    constraint3 = np.ascontiguousarray(np.broadcast_to(constraint3, shape3), dtype=np.float64)
+    value = np.maximum(-np.minimum(np.broadcast_to(box, shape3 + (1,)), speed), constraint3[..., None])
+    value = np.ascontiguousarray(value, dtype=np.float64)
+    axes = es_axes(grid, scales)
+    xs, ys, psis = (np.ascontiguousarray(a.ravel()) for a in (x, y, psi))
+    slow_levels = to_physical(grid4.coordinate_vectors[0], *scales[0])
+    pm = problem.point_mass()
+    fast_args, fmaps = queries.lookup_args(fast_vf), fast_maps(problem)
+    gammas, mus = es.controls()
+    stored = {float(h): value.copy() for h in slow_levels[slow_levels <= 1e-6]}
+    tops = [float(h) for h in _band_tops(slow_levels, problem.spec["band_fraction"]) if h <= d.max_altitude_ft + 1e-6]
+    levels = np.array(sorted(stored) + tops)
+    n_pad = len(stored) - 1
+    # the h axis of the stored value is the level index (levels_ft in the metadata)
+    grid = reach.Grid([-float(n_pad)] + list(grid.lo[1:]), [float(len(tops))] + list(grid.hi[1:]),
+                      (len(levels),) + grid.shape[1:], periodic=(3,))
+    progress(f"slow problem (h, x, y, psi, V) on {grid.shape}, marched in height over {len(tops)} bands ...")
+    out = np.empty_like(value)
+    lo, started, evaluations = 0.0, time.perf_counter(), 0
+    for k, hi in enumerate(tops):
+        ok, v_end, dpsi, t_band = es.band_tables(pm, fast_args, fmaps, hi, hi - lo, v_nodes, gammas, mus,
+                                                 d.min_alpha_rad, d.max_alpha_rad, d.min_speed_fps, d.max_speed_fps,
+                                                 lo <= 1e-6, t.max_sink_fps)
+        cot = -1.0 / np.tan(gammas)
+        wind = problem.wind_box(np.array([0.5 * (lo + hi)]))[0]
+        es.glide_band_speed(value, xs, ys, psis, v_nodes, axes, ok, v_end, dpsi, t_band, cot, hi - lo, wind,
+                            constraint3, out)
+        value, out = out, value
+        evaluations += int(ok.sum())
+        stored[hi] = value.astype(np.float32)
+        progress(f"  slow: {hi:.0f} of {d.max_altitude_ft:.0f} ft, {int(ok.sum())} (V, control) pairs, "
+                 f"{time.perf_counter() - started:.0f} s wall")
+        lo = hi
+    values = np.stack([stored[float(h)] for h in levels]).astype(np.float32)
+    metadata = dict(formulation="reach_avoid", set="V <= 0", scheme="semi-lagrangian", dtype="float32",
+                    horizon=float(d.max_altitude_ft), requested_horizon=None, converged=True, steps=len(tops),
+                    marched_in="height (ft)", speed_axis=True, levels_ft=[float(h) for h in levels], pseudo_control_bands=evaluations,
+                    system=dict(name="rlv-energy-glide-bands", control_mode="min"),
+                    code_version=f"{reach.__version__}+{PACKAGE_DIGEST[:12]}")
+    return reach.ValueFunction(grid, values, metadata)
+
+
+def es_axes(grid, scales):
+    """The axes array of testbed.energy_slow.quad for a (h, x, y, psi, V) grid."""
+    return np.array([scales[1][0], grid.lo[1], grid.spacing[1], grid.shape[1],
+                     scales[2][0], grid.lo[2], grid.spacing[2], grid.shape[2],
+                     grid.lo[3], grid.spacing[3], grid.shape[3],
+                     grid.lo[4], grid.spacing[4], grid.shape[4]], dtype=np.float64)
 
 
 def compute_sixd(problem, progress=print):

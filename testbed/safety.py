@@ -36,6 +36,12 @@ are {V <= 0} with the control minimising V, the paper's {V >= 0} with it maximis
     control box. The fast margin is the larger one there, so it has room for the plan.
   The slow plan, the one costly part (a lookup per pseudo-control and turn side), is
   computed only where the slow margin binds.
+- source "decomposition" with an energy-aware slow value (envelope key slow_speed_axis,
+  testbed.energy_slow): the slow margin and its plan (gamma*, signed bank mu*, worst wind
+  corner) come from one reading (testbed.energy_read.read, the march's own step); the
+  flare rule is as above, the fast optimum flies only where the fast margin is at most
+  min(slow margin, FAST_PRIORITY_MARGIN), else the plan: bank mu*, and the lift that
+  brings gamma to gamma* at GAMMA_GAIN_PER_S. worst_wind is the plan's worst corner.
 
 `worst_wind` is the wind of the envelope's bound at the state's h (problem.wind_box:
 mean +/- wind_bound_sigmas sigma, linear in altitude) that most reduces the margin: the
@@ -57,9 +63,14 @@ from testbed.queries import flare_margin, lookup, lookup_args, slow_plan, slow_v
 from testbed.rlv_systems import FastRLV, SlowRLV, _bank_best, _fast_optimal_control, _slow_optimal_control, candidate_alphas
 from testbed.stretch import to_physical
 from testbed.winds import wind_bound
+from testbed.energy_read import read as energy_read
 
 SOURCES = ("decomposition", "6d")
 GAMMA_GAIN_PER_S = 1.0  # how fast the controller brings gamma to the slow problem's gamma*
+# energy-aware slow value (testbed.energy_slow): its plan already keeps the touchdown
+# speed and sink (the march's target and last band), so the fast problem's command takes
+# over only where the fast margin itself nears this threshold (or the flare binds)
+FAST_PRIORITY_MARGIN = 0.05
 
 
 def _mode(vf):
@@ -124,6 +135,41 @@ def _decomposition(state, fast_vf, slow_vf, fast_params, slow_params, pm, maps, 
 
 
 @nb.njit(cache=True)
+def _decomposition_speed(state, fast_vf, fast_params, pm, maps, energy, work, plan):
+    """(alpha rad, bank rad, margin, fast margin, slow margin) of the combination rule for
+    an energy-aware slow value (testbed.energy_slow): as _decomposition for the flare and
+    fast parts; where the slow margin binds, its plan (gamma*, signed bank mu*) is flown
+    with mu* and the lift that brings gamma to gamma* at GAMMA_GAIN_PER_S. plan (4)
+    receives the slow reading's plan and worst wind corner. energy: the arguments of
+    energy_slow.read after state, up to out."""
+    xf, gf, uf = work[0:3], work[3:6], work[14:16]
+    xf[0], xf[1], xf[2] = stretch(state[0], maps[5], 0.0), state[3], stretch(state[4], maps[3], maps[4])
+    vf, on_fast = lookup(fast_vf, xf, gf)
+    vs, on_slow = energy_read(state, energy[0], energy[1], energy[2], energy[3], energy[4], energy[5], energy[6],
+                              energy[7], energy[8], energy[9], energy[10], energy[11], plan)
+    m_f, m_s = -vf, -vs
+    alpha_lo, alpha_hi = fast_params[4][0], fast_params[4][fast_params[4].shape[0] - 1]
+    m_flare = flare_margin(state, pm, alpha_hi, energy[8][4])
+    if m_flare < m_f:
+        m_f = m_flare
+        if m_flare <= m_s:
+            return alpha_hi, 0.0, (min(m_f, m_s) if on_fast and on_slow else np.nan), m_f, m_s
+    margin = min(m_f, m_s) if on_fast and on_slow else np.nan
+    _fast_optimal_control(xf, gf, fast_params, uf)
+    alpha, mu_max = uf[0], fast_params[0][8]
+    if m_f <= min(m_s, FAST_PRIORITY_MARGIN):
+        if uf[1] == 0.0:
+            return alpha, 0.0, margin, m_f, m_s
+        side = math.copysign(1.0, plan[1]) if plan[1] != 0.0 else _toward_runway_heading(state[5])
+        return alpha, side * mu_max, margin, m_f, m_s
+    h, v, gamma = max(state[0], 0.0), state[3], state[4]
+    g = lift_drag_gravity(pm, h, v, alpha)[2]
+    mu = plan[1]
+    lift = (v * GAMMA_GAIN_PER_S * (plan[0] - gamma) + g * math.cos(gamma)) / math.cos(mu)
+    return alpha_for_lift(pm, h, v, lift, alpha_lo, alpha_hi), mu, margin, m_f, m_s
+
+
+@nb.njit(cache=True)
 def _sixd(state, vf, pm, alphas, maps, consts, work):
     """(alpha rad, bank rad, margin) maximising d(margin)/dt of the 6D value at the state.
     consts = [sign (+1 where the set is V >= 0), mu_max, cos, sin, tan of mu_max]."""
@@ -183,6 +229,15 @@ class Policy:
             self._alphas = candidate_alphas(pm.alpha_bp_deg, d.min_alpha_rad, d.max_alpha_rad)
             return
         fast, slow = envelope.fast, envelope.slow
+        self._speed_axis = bool(slow.metadata.get("speed_axis", False))
+        if self._speed_axis:  # the energy-aware slow value (testbed.energy_slow)
+            from testbed.envelope import energy_read_args
+            self._fast = FastRLV(pm, fast.grid, (d.min_alpha_rad, d.max_alpha_rad), d.max_bank_rad,
+                                 control_mode=_mode(fast), stretch_h_ft=s_fh, stretch_gamma_rad=(s_g, c_g))
+            self._fast_vf = lookup_args(fast)
+            self._energy = energy_read_args(envelope)
+            self._plan = np.zeros(4)
+            return
         self._signs = np.array([1.0 if _mode(vf) == "max" else -1.0 for vf in (fast, slow)])
         # paper_grid=0: the controller optimises over the exact breakpoint alphas whatever
         # control grid the envelope was solved with.
@@ -207,7 +262,10 @@ class Policy:
         key = (float(state6[0]), float(state6[1]), float(state6[2]), float(state6[3]), float(state6[4]),
                float(state6[5]))
         if key != self._last_key:
-            if self.source == "6d":
+            if self.source != "6d" and self._speed_axis:
+                self._last = _decomposition_speed(state6, self._fast_vf, self._fast.params, self._pm, self._maps,
+                                                  self._energy, self._work, self._plan)
+            elif self.source == "6d":
                 self._last = _sixd(state6, self._vf, self._pm, self._alphas, self._maps, self._consts, self._work)
             else:
                 self._last = _decomposition(state6, self._fast_vf, self._slow_vf, self._fast.params, self._slow.params,
@@ -227,6 +285,8 @@ class Policy:
         """(W_x, W_y) ft/s: the wind of the bound at the state's h that most reduces the
         margin, from the slow (decomposition) or 6D value's gradient."""
         self._run(state6)  # leaves the clamped grid state and its gradient in the work buffer
+        if self.source != "6d" and self._speed_axis:  # the slow reading's worst corner
+            return float(self._plan[2]), float(self._plan[3])
         if self.source == "6d":
             p, sign = self._work[6:12], self._consts[0]
         else:

@@ -1,0 +1,77 @@
+"""Does the energy-aware slow value (testbed.energy_slow) realise itself in its own model?
+From the consistency starts (benchmarks/consistency.py's draw), fly the march's model:
+at every stored level the plan (testbed.energy_read.read: gamma*, bank*, worst wind
+corner) is held down to the next level below (energy_slow.descend's V and turn, the
+corner's drift). Counts landings in the box within the speed band and the touchdown sink.
+
+    NUMBA_NUM_THREADS=1 python benchmarks/energy_model_check.py SCENARIO --starts 40
+"""
+
+import argparse
+import collections
+import json
+import math
+
+import numpy as np
+
+from testbed import envelope, energy_read, energy_slow, initial, scenario
+
+
+def fly_model(state, args):
+    """(touchdown (x, y, V, sink, psi), slow margins at each level) of the model flight."""
+    levels = args[1]
+    pm, limits = args[3], args[8]
+    s = np.array(state, dtype=np.float64)
+    plan, margins = np.empty(4), []
+    while s[0] > 1e-9:
+        value, _on = energy_read.read(s, *args, plan)
+        margins.append(-value)
+        k = max(i for i in range(len(levels)) if levels[i] < s[0] - 1e-9 and levels[i] >= 0.0) if s[0] > 0 else 0
+        drop = s[0] - levels[k]
+        gamma, bank, wx, wy = plan
+        ok, v_end, dpsi, t = energy_slow.descend(pm, s[0], drop, s[3], gamma, abs(bank), limits[0], limits[1],
+                                                 limits[2], limits[3])
+        if not ok:
+            return None, margins
+        x1, y1, p1 = energy_slow._arc(s[1], s[2], s[5], -drop / math.tan(gamma), math.copysign(dpsi, bank) if bank else 0.0)
+        s = np.array([levels[k], x1 + wx * t, y1 + wy * t, v_end, gamma, p1])
+    return (s[1], s[2], s[3], -s[3] * math.sin(s[4]), s[5]), margins
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario")
+    parser.add_argument("--starts", type=int, default=40)
+    parser.add_argument("--margin", type=float, default=0.02)
+    parser.add_argument("--seed", type=int, default=7)
+    a = parser.parse_args()
+    scn = scenario.load(a.scenario)
+    problem = envelope.Problem.from_scenario(scn)
+    from testbed.flyrun import cache_dir
+    env, _p, _l = envelope.compute_or_load(problem, cache_dir(), progress=lambda _m: None)
+    args = envelope.energy_read_args(env)
+    (lo, hi), t = initial.box(scn), problem.touchdown
+    rng = np.random.default_rng(a.seed)
+    outcomes, flown, drops = collections.Counter(), 0, []
+    while flown < a.starts:
+        start = rng.uniform(lo, hi)
+        if not env.margin(start) > a.margin:
+            continue
+        flown += 1
+        td, margins = fly_model(start, args)
+        drops.append(float(margins[0] - min(margins)))
+        if td is None:
+            outcomes["not admissible"] += 1
+            continue
+        x, y, v, sink, psi = td
+        bad = [n for n, ok in (("x", abs(x) <= t.x_half_ft), ("y", abs(y) <= t.y_half_ft),
+                                ("speed", t.min_speed_fps <= v <= t.max_speed_fps), ("sink rate", sink <= t.max_sink_fps),
+                                ("psi", abs(psi) <= t.psi_half_rad)) if not ok]
+        outcomes[",".join(bad) or "landed"] += 1
+    print(json.dumps(dict(scenario=scn.name, starts=flown, model="energy march (held gamma per level)",
+                          landed=outcomes["landed"], outcomes=dict(outcomes),
+                          median_margin_loss=round(float(np.median(drops)), 3))))
+
+
+if __name__ == "__main__":
+    main()
