@@ -74,6 +74,7 @@ EXIT_CLUSTER_LOST = 75  # sysexits' EX_TEMPFAIL: try again later (with --resume)
 CLUSTER_POLL_S = 2.0  # a Dask campaign looks at its cluster this often while no run finishes
 RERUN_RUNS_PER_FILE = 500  # runs per file of the rerun recording (see _Recording)
 STOP_GRACE_S = 2.0  # a worker told to stop between runs leaves within this (see _worker_sigterm)
+REAP_AFTER_S = STOP_GRACE_S + 3.0  # a worker sent SIGTERM still there after this is killed (_Pool._reap)
 MAX_ATTEMPTS = 2  # attempts of a run whose worker dies, before it is stored as an error row
 WORKER_LOST = "worker died twice (killed by a signal or crashed)"
 TEST_KILL_ENV = "GLIDEBACK_TEST_KILL_RUN"  # test hook only: see _test_kill_armed
@@ -335,10 +336,9 @@ def _worker_sigterm(signum, _frame):
     sending a result, and a worker killed half-way through that leaves the pool's result
     pipe holding half a message, on which the parent's executor blocks for ever (while a
     send that nobody reads any more never ends). An idle worker leaves when the pool
-    shuts down."""
-    if _WORKER.get("flying"):
-        _WORKER["flying"] = False  # a second SIGTERM, while the log is finalised, is not raised again
-        raise Terminated("SIGTERM: the campaign's worker pool was stopped")
+    shuts down. The grace runs in a run too: an exception raised while numba's compiled
+    code is being loaded is inside a ctypes callback, which prints and swallows it, and the
+    worker would fly on and then block for ever on the broken pool's queue."""
     if _WORKER.get("grace_over"):
         _die(signum)
     if not _WORKER.get("stop"):
@@ -346,6 +346,9 @@ def _worker_sigterm(signum, _frame):
         timer = threading.Timer(STOP_GRACE_S, _end_grace, (signum,))
         timer.daemon = True  # a worker leaving with the pool does not wait for it
         timer.start()
+    if _WORKER.get("flying"):
+        _WORKER["flying"] = False  # a second SIGTERM, while the log is finalised, is not raised again
+        raise Terminated("SIGTERM: the campaign's worker pool was stopped")
 
 
 def _end_grace(signum):
@@ -460,13 +463,30 @@ class _Pool:
         except BrokenProcessPool:
             t0 = time.monotonic()
             processes = list(self.pool._processes.values())  # the pool forgets them at shutdown
+            reaped = self._reap(processes)  # the pool has sent the survivors SIGTERM
             self.pool.shutdown(wait=True)  # joins every worker: the exit codes are final
             in_flight = sorted(self.pending.values())
             self.pool, self.pending = None, {}
-            return in_flight, _dead_runs(processes, self.tracks.name), stored, time.monotonic() - t0
+            return in_flight, _dead_runs(processes, self.tracks.name, reaped), stored, time.monotonic() - t0
         self.pool.shutdown(wait=True)
         self.pool = None
         return None
+
+    def _reap(self, processes):
+        """Wait REAP_AFTER_S for workers sent SIGTERM to leave, then SIGKILL the ones still
+        there (a worker stuck where its SIGTERM handler never runs would otherwise hold the
+        pool's shutdown, and the campaign, for ever). -> the pids killed."""
+        deadline = time.monotonic() + REAP_AFTER_S
+        for process in processes:
+            process.join(max(0.0, deadline - time.monotonic()))
+        reaped = set()
+        for process in processes:
+            if process.exitcode is None:
+                process.kill()
+                process.join()
+                reaped.add(process.pid)
+                self.progress(f"worker pid {process.pid} had not left {REAP_AFTER_S:g} s after SIGTERM: killed")
+        return reaped
 
     def close(self):
         """Stop: runs not started are cancelled, workers in a run are terminated (SIGTERM:
@@ -474,18 +494,20 @@ class _Pool:
         if self.pool is not None:
             for future in self.pending:
                 future.cancel()
-            for process in list((getattr(self.pool, "_processes", None) or {}).values()):  # runs in flight are abandoned
+            processes = list((getattr(self.pool, "_processes", None) or {}).values())
+            for process in processes:  # runs in flight are abandoned
                 process.terminate()
+            self._reap(processes)
             self.pool.shutdown(wait=True, cancel_futures=True)
             self.pool, self.pending = None, {}
         self.tracks.cleanup()
 
 
-def _dead_runs(processes, tracks):
+def _dead_runs(processes, tracks, reaped=()):
     """{run index: how its worker died} for the workers of a broken pool that died on their
     own. The pool terminates (SIGTERM) the survivors once one dies, so SIGTERM deaths are
-    counted only when no worker died otherwise."""
-    died = {p.pid: p.exitcode for p in processes if p.exitcode not in (0, None)}
+    counted only when no worker died otherwise; workers killed by _Pool._reap never are."""
+    died = {p.pid: p.exitcode for p in processes if p.exitcode not in (0, None) and p.pid not in reaped}
     own = {pid: code for pid, code in died.items() if code != -signal.SIGTERM} or died
     runs = {}
     for pid, code in own.items():

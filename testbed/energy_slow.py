@@ -36,6 +36,7 @@ import numpy as np
 
 from testbed.pointmass import alpha_for_lift, lift_drag_gravity
 from testbed.queries import lookup, stretch
+from testbed.rlv_systems import _grid_index
 
 GAMMAS_DEG = np.array([-1.0, -1.5, -2.0, -2.5, -3.0, -3.5, -4.0, -5.0, -6.0, -7.0, -8.0, -9.0, -10.0, -11.5, -13.0,
                        -15.0, -17.5, -20.0, -24.0, -30.0])
@@ -99,25 +100,12 @@ def descend(pm, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max):
 
 
 @nb.njit(cache=True)
-def _index(q, s, lo, step, n):
-    """(cell, fraction) of physical q on a (stretched, s > 0) axis, clamped."""
-    xi = s * math.asinh(q / s) if s > 0.0 else q
-    f = (xi - lo) / step
-    if f <= 0.0:
-        return 0, 0.0
-    if f >= n - 1:
-        return n - 2, 1.0
-    i = int(f)
-    return i, f - i
-
-
-@nb.njit(cache=True)
 def quad(v, x, y, psi, speed, axes):
     """values v (nx, ny, npsi, nV) at physical (x ft, y ft, psi rad, V ft/s), multilinear;
     axes = [s_x, x_lo, dx, nx, s_y, y_lo, dy, ny, psi_lo, dpsi, npsi, V_lo, dV, nV]."""
-    i, fx = _index(x, axes[0], axes[1], axes[2], int(axes[3]))
-    j, fy = _index(y, axes[4], axes[5], axes[6], int(axes[7]))
-    l, fv = _index(speed, 0.0, axes[11], axes[12], int(axes[13]))
+    i, fx = _grid_index(x, axes[0], axes[1], axes[2], int(axes[3]))
+    j, fy = _grid_index(y, axes[4], axes[5], axes[6], int(axes[7]))
+    l, fv = _grid_index(speed, 0.0, axes[11], axes[12], int(axes[13]))
     n_p = int(axes[10])
     fp = (psi - axes[8]) / axes[9]
     fp -= n_p * math.floor(fp / n_p)

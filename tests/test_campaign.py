@@ -340,6 +340,31 @@ def _kills(out_dir, k):
     return marker.read_text().split() if marker.is_file() else []
 
 
+def _deaf_to_sigterm():
+    """A spawned process's target: stuck where SIGTERM does nothing."""
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    time.sleep(600)
+
+
+def test_a_worker_that_does_not_leave_after_sigterm_is_killed():
+    """The pool's shutdown joins its workers; one stuck where its SIGTERM handler never runs
+    (found: a worker blocked on a lock of the pool's queue that a killed worker held) would
+    hold the campaign for ever. _Pool._reap kills it REAP_AFTER_S after the SIGTERM, and
+    the death is not blamed on a run."""
+    from multiprocessing import get_context
+    from types import SimpleNamespace
+    proc = get_context("spawn").Process(target=_deaf_to_sigterm)
+    proc.start()
+    time.sleep(1.0)  # let it ignore SIGTERM
+    proc.terminate()
+    lines, began = [], time.monotonic()
+    reaped = campaign._Pool._reap(SimpleNamespace(progress=lines.append), [proc])
+    assert reaped == {proc.pid} and proc.exitcode == -signal.SIGKILL
+    assert campaign.REAP_AFTER_S <= time.monotonic() - began < campaign.REAP_AFTER_S + 5
+    assert lines == [f"worker pid {proc.pid} had not left {campaign.REAP_AFTER_S:g} s after SIGTERM: killed"]
+    assert campaign._dead_runs([proc], "/nonexistent", reaped) == {}
+
+
 def test_a_worker_killed_in_a_run_is_retried_in_a_new_pool(setup, cache, monkeypatch):
     path, root, rows, _ = setup
     out = root / "killed-once"
