@@ -28,7 +28,8 @@ import time
 from pathlib import Path
 
 from testbed import envelope, scenario
-from testbed.campaign import cache_dir, run_campaign
+from testbed.campaign import run_campaign
+from testbed.envelope import cache_dir
 from testbed.store import FILENAME, Store
 
 ROOT = Path(__file__).resolve().parent.parent

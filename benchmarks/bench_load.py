@@ -27,7 +27,8 @@ from pathlib import Path
 from bench_campaign import scenario_copy
 
 from testbed import envelope, scenario
-from testbed.campaign import cache_dir, run_campaign
+from testbed.campaign import run_campaign
+from testbed.envelope import cache_dir
 from testbed.store import FILENAME, Store
 
 ROOT = Path(__file__).resolve().parent.parent

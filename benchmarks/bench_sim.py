@@ -91,7 +91,8 @@ def closed_loop_case(args):
     import tempfile
 
     from testbed import envelope, scenario
-    from testbed.flyrun import cache_dir, fly_run
+    from testbed.envelope import cache_dir
+    from testbed.flyrun import fly_run
 
     scn = scenario.load(args.scenario)
     raw = dict(scn.raw, guidance=dict(scn.raw["guidance"], nominal="approach"),
@@ -147,7 +148,7 @@ def controller_case(args):
     --decisions random states inside the flight domain (on the grids) of the scenario's
     envelope (from the cache, $GLIDEBACK_CACHE), after a warm-up; medians in microseconds."""
     from testbed import envelope, scenario
-    from testbed.flyrun import cache_dir
+    from testbed.envelope import cache_dir
     from testbed.safety import SafetyController
 
     scn = scenario.load(args.scenario)

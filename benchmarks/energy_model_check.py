@@ -47,7 +47,7 @@ def main():
     a = parser.parse_args()
     scn = scenario.load(a.scenario)
     problem = envelope.Problem.from_scenario(scn)
-    from testbed.flyrun import cache_dir
+    from testbed.envelope import cache_dir
     env, _p, _l = envelope.compute_or_load(problem, cache_dir(), progress=lambda _m: None)
     args = envelope.energy_read_args(env)
     (lo, hi), t = initial.box(scn), problem.touchdown

@@ -81,7 +81,7 @@ def main():
     args = parser.parse_args()
     scn = scenario.load(args.scenario)
     problem = envelope.Problem.from_scenario(scn)
-    from testbed.flyrun import cache_dir
+    from testbed.envelope import cache_dir
     env, _path, _loaded = envelope.compute_or_load(problem, cache_dir(), progress=lambda _m: None)
     policy, (lo, hi), limits = Policy(env, problem), initial.box(scn), problem.touchdown
     rng = np.random.default_rng(args.seed)

@@ -80,11 +80,6 @@ WORKER_LOST = "worker died twice (killed by a signal or crashed)"
 TEST_KILL_ENV = "GLIDEBACK_TEST_KILL_RUN"  # test hook only: see _test_kill_armed
 
 
-def cache_dir():
-    """Where envelopes are cached: $GLIDEBACK_CACHE, else ~/.cache/glideback."""
-    return Path(os.environ.get("GLIDEBACK_CACHE") or Path.home() / ".cache" / "glideback")
-
-
 def code_version():
     """The package version and a digest of the reach and testbed sources."""
     root = Path(__file__).resolve().parent.parent
@@ -140,7 +135,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
 
     from testbed import envelope as envelope_mod
     problem = envelope_mod.Problem.from_scenario(scn)
-    env, env_cache_path, _loaded = envelope_mod.compute_or_load(problem, cache_dir(), progress)
+    env, env_cache_path, _loaded = envelope_mod.compute_or_load(problem, envelope_mod.cache_dir(), progress)
     from testbed.flyrun import setup
     setup(scn, env, out_dir / ENVELOPE_FILE)  # what fly_run checks once per scenario, checked before any output
     if previous is not None and previous["envelope_key"] != env.meta.get("key"):

@@ -44,6 +44,7 @@ checked on load.
 import hashlib
 import json
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -885,6 +886,11 @@ def compute_sixd(problem, progress=print):
     seconds = time.perf_counter() - started
     progress(f"  {vf.metadata['steps']} steps, {vf.metadata['horizon']:.1f} s simulated, {seconds:.1f} s wall")
     return vf, seconds
+
+
+def cache_dir():
+    """Where envelopes are cached: $GLIDEBACK_CACHE, else ~/.cache/glideback."""
+    return Path(os.environ.get("GLIDEBACK_CACHE") or Path.home() / ".cache" / "glideback")
 
 
 def compute_or_load(problem, cache_dir, progress=print):

@@ -8,7 +8,6 @@ like the first.
 """
 
 import dataclasses
-import os
 import re
 import shutil
 import sys
@@ -50,10 +49,6 @@ class Progress:
         if self._open:
             self.stream.write("\n")
             self._open = False
-
-
-def cache_dir():
-    return Path(os.environ.get("GLIDEBACK_CACHE") or Path.home() / ".cache" / "glideback")
 
 
 def calm(problem):
@@ -102,7 +97,7 @@ def _sixd_table(categories):
 
 def _envelope(problem, progress, label):
     progress(f"{label} envelope ({problem.spec['formulation']})")
-    env, path, loaded = envelope.compute_or_load(problem, cache_dir(), progress)
+    env, path, loaded = envelope.compute_or_load(problem, envelope.cache_dir(), progress)
     t = env.meta.get("timings", {})
     stages = ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in t.items())
     progress(f"  {'loaded from the cache' if loaded else 'computed'}: {path} (solve times {stages}"
@@ -164,7 +159,7 @@ def _run(args, scn, problem, out, progress, fast_sizes, slow_sizes):
         progress("  compared")
         print(text)
     if args.convergence:
-        rows = convergence.study(problem, cache_dir(), fast_sizes, slow_sizes, progress)
+        rows = convergence.study(problem, envelope.cache_dir(), fast_sizes, slow_sizes, progress)
         text = convergence.table(rows)
         (out / "convergence.md").write_text(f"Grid convergence of {scn.source}\n\n{text}")
         written.append(out / "convergence.md")

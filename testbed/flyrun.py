@@ -31,7 +31,6 @@ import bisect
 import copy
 import hashlib
 import math
-import os
 import time
 import traceback
 from dataclasses import dataclass
@@ -394,11 +393,6 @@ def envelope_slice(envelope, points_h=41, points_x=121):
     return np.concatenate(out)
 
 
-def cache_dir():
-    """The envelope cache: $GLIDEBACK_CACHE, else ~/.cache/glideback."""
-    return Path(os.environ.get("GLIDEBACK_CACHE") or Path.home() / ".cache" / "glideback")
-
-
 def fly_command(args):
     """`glideback fly SCENARIO.toml --run K [--out DIR]`: exit code 0 if run K landed
     within every constraint, 1 otherwise (InputError: 2, by the caller)."""
@@ -410,7 +404,7 @@ def fly_command(args):
     if not 0 <= args.run_index < runs:
         raise InputError(f"{scn.source}: --run {args.run_index}: the scenario has runs 0 to {runs - 1} ([campaign] runs = {runs})")
     problem = envelope_module.Problem.from_scenario(scn)
-    env, env_path, _loaded = envelope_module.compute_or_load(problem, cache_dir(), progress=lambda m: print(m, flush=True))
+    env, env_path, _loaded = envelope_module.compute_or_load(problem, envelope_module.cache_dir(), progress=lambda m: print(m, flush=True))
     out = Path(args.out) if args.out else Path("runs") / scn.name / f"run-{args.run_index}"
     # fly_run makes `out` when it opens the log, after every input check: a bad input leaves no folder
     row, data = fly_run(scn, args.run_index, out, env, env_path, log_mcap=out / "run.mcap", log_rerun_record=True)
