@@ -134,9 +134,10 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     security = dask_security(scheduler, scn) if scheduler is not None else None
 
     from testbed import envelope as envelope_mod
+    from testbed.flyrun import check_flyable, setup
+    check_flyable(scn)
     problem = envelope_mod.Problem.from_scenario(scn)
     env, env_cache_path, _loaded = envelope_mod.compute_or_load(problem, envelope_mod.cache_dir(), progress)
-    from testbed.flyrun import setup
     setup(scn, env, out_dir / ENVELOPE_FILE)  # what fly_run checks once per scenario, checked before any output
     if previous is not None and previous["envelope_key"] != env.meta.get("key"):
         raise InputError(f"{out_dir}: the campaign there was flown with envelope {previous['envelope_key'][:16]}, "

@@ -393,6 +393,16 @@ def envelope_slice(envelope, points_h=41, points_x=121):
     return np.concatenate(out)
 
 
+def check_flyable(scenario):
+    """Refuse, before any envelope is computed, a scenario whose envelope the flights
+    cannot use yet: the energy-aware slow value ([envelope] slow_speed_axis) has a V axis
+    that the report's and the rerun view's envelope slices do not read."""
+    if scenario.raw["envelope"].get("slow_speed_axis", False):
+        raise InputError(f"{scenario.source}: [envelope] slow_speed_axis = true: flights and campaigns do not "
+                         "support the energy-aware slow value yet (expected false); measure it with "
+                         "benchmarks/consistency.py")
+
+
 def fly_command(args):
     """`glideback fly SCENARIO.toml --run K [--out DIR]`: exit code 0 if run K landed
     within every constraint, 1 otherwise (InputError: 2, by the caller)."""
@@ -400,6 +410,7 @@ def fly_command(args):
     from testbed.rerunlog import write_rerun
 
     scn = scenario_module.load(args.scenario)
+    check_flyable(scn)
     runs = scn.raw["campaign"]["runs"]
     if not 0 <= args.run_index < runs:
         raise InputError(f"{scn.source}: --run {args.run_index}: the scenario has runs 0 to {runs - 1} ([campaign] runs = {runs})")

@@ -476,6 +476,19 @@ def test_bad_scenario_is_refused_before_anything_is_written(tmp_path, case, caps
     assert key in capsys.readouterr().err and not out.exists()
 
 
+def test_an_energy_aware_envelope_is_refused_before_it_is_computed(tmp_path, monkeypatch, capsys):
+    """Campaigns and flights cannot use the slow_speed_axis envelope yet: refused at once
+    (no envelope computed, no folder), naming the file and the key."""
+    monkeypatch.setenv("GLIDEBACK_CACHE", str(tmp_path / "cache"))
+    path = tmp_path / "energy.toml"
+    path.write_text(SCENARIO.replace("[envelope]\n", "[envelope]\nslow_speed_axis = true\n"))
+    with pytest.raises(InputError, match=r"energy.toml: \[envelope\] slow_speed_axis = true: .*expected false"):
+        run_campaign(path, tmp_path / "out", workers=1, **QUIET)
+    assert main(["fly", str(path), "--run", "0", "--out", str(tmp_path / "fly")]) == 2
+    assert "slow_speed_axis" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists() and not (tmp_path / "fly").exists() and not (tmp_path / "cache").exists()
+
+
 def test_run_setup_errors_leave_no_output_folder(setup, tmp_path, cache):
     path = tmp_path / "sixd.toml"
     path.write_text(SCENARIO.replace("enabled = false", "enabled = true\nsource = \"6d\""))
