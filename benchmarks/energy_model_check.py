@@ -7,14 +7,15 @@ corner's drift). Counts landings in the box within the speed band and the touchd
     NUMBA_NUM_THREADS=1 python benchmarks/energy_model_check.py SCENARIO --starts 40
 """
 
-import argparse
 import collections
 import json
 import math
 
 import numpy as np
 
-from testbed import envelope, energy_read, energy_slow, initial, scenario
+from testbed import envelope, energy_read, energy_slow
+
+from consistency import arguments, inside_starts, load  # benchmarks/, on the path of a script run from it
 
 
 def fly_model(state, args):
@@ -39,24 +40,11 @@ def fly_model(state, args):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenario")
-    parser.add_argument("--starts", type=int, default=40)
-    parser.add_argument("--margin", type=float, default=0.02)
-    parser.add_argument("--seed", type=int, default=7)
-    a = parser.parse_args()
-    scn = scenario.load(a.scenario)
-    problem = envelope.Problem.from_scenario(scn)
-    from testbed.envelope import cache_dir
-    env, _p, _l = envelope.compute_or_load(problem, cache_dir(), progress=lambda _m: None)
-    args = envelope.energy_read_args(env)
-    (lo, hi), t = initial.box(scn), problem.touchdown
-    rng = np.random.default_rng(a.seed)
+    a = arguments(__doc__).parse_args()
+    scn, problem, env = load(a)
+    args, t = envelope.energy_read_args(env), problem.touchdown
     outcomes, flown, drops = collections.Counter(), 0, []
-    while flown < a.starts:
-        start = rng.uniform(lo, hi)
-        if not env.margin(start) > a.margin:
-            continue
+    for start in inside_starts(scn, env, a):
         flown += 1
         td, margins = fly_model(start, args)
         drops.append(float(margins[0] - min(margins)))

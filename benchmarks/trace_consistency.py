@@ -9,17 +9,17 @@ decreases by more than a tolerance over one second.
 Prints one JSON line per start (the summary) and a JSON total; --out saves the traces.
 """
 
-import argparse
 import collections
 import json
 import math
 
 import numpy as np
 
-from testbed import envelope, initial, queries, scenario
+from testbed import envelope, queries
 from testbed.pointmass import rk4_step
 from testbed.safety import Policy
-from testbed.sim import Touchdown
+
+from consistency import arguments, inside_starts, load, outcome  # benchmarks/, on the path of a script run from it
 
 COLUMNS = ("t_s", "h_ft", "x_ft", "y_ft", "V_fps", "gamma_rad", "psi_rad", "fast_raw", "flare", "m_fast", "m_slow",
            "margin", "alpha_rad", "bank_rad", "wx_fps", "wy_fps", "binding")  # binding 0 flare, 1 fast, 2 slow
@@ -71,25 +71,13 @@ def summarise(rows, dt_s=0.05, drop_tol=0.01):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenario")
-    parser.add_argument("--starts", type=int, default=40)
-    parser.add_argument("--margin", type=float, default=0.02)
+    parser = arguments(__doc__)
     parser.add_argument("--calm", action="store_true")
-    parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
-    scn = scenario.load(args.scenario)
-    problem = envelope.Problem.from_scenario(scn)
-    from testbed.envelope import cache_dir
-    env, _path, _loaded = envelope.compute_or_load(problem, cache_dir(), progress=lambda _m: None)
-    policy, (lo, hi), limits = Policy(env, problem), initial.box(scn), problem.touchdown
-    rng = np.random.default_rng(args.seed)
-    totals, traces, flown = collections.Counter(), {}, 0
-    while flown < args.starts:
-        start = rng.uniform(lo, hi)
-        if not env.margin(start) > args.margin:
-            continue
+    scn, problem, env = load(args)
+    policy, totals, traces = Policy(env, problem), collections.Counter(), {}
+    for flown, start in enumerate(inside_starts(scn, env, args)):
         td, rows = fly_logged(policy, env, problem, start, worst_wind=not args.calm)
         traces[f"run{flown}"] = rows
         summary = dict(run=flown, start=[round(float(v), 3) for v in start], **summarise(rows))
@@ -97,8 +85,7 @@ def main():
             summary["outcome"] = "no touchdown"
         else:
             _h, x, y, v, gamma, psi = td
-            checks = limits.check(Touchdown(0.0, x, y, v, gamma, psi, -v * math.sin(gamma), "main"))
-            summary["outcome"] = ",".join(n for n, (_v, _l, ok) in checks.items() if not ok) or "landed"
+            summary["outcome"] = outcome(problem.touchdown, td)
             summary["touchdown"] = dict(x_ft=round(x, 0), y_ft=round(y, 0), V_kt=round(v / 1.68781, 1),
                                         sink_fps=round(-v * math.sin(gamma), 1), psi_deg=round(math.degrees(psi), 1))
         failed = summary["outcome"] != "landed"
@@ -109,7 +96,6 @@ def main():
         if failed and "first_negative" not in summary:
             totals["failed: margin never negative"] += 1
         print(json.dumps(summary), flush=True)
-        flown += 1
     print(json.dumps(dict(totals=totals)))
     if args.out:
         np.savez(args.out, columns=np.array(COLUMNS), **traces)

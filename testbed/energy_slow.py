@@ -36,7 +36,7 @@ import numpy as np
 
 from testbed.pointmass import alpha_for_lift, lift_drag_gravity
 from testbed.queries import lookup, stretch
-from testbed.rlv_systems import _grid_index
+from testbed.rlv_systems import _grid_index, _periodic_cell
 
 GAMMAS_DEG = np.array([-1.0, -1.5, -2.0, -2.5, -3.0, -3.5, -4.0, -5.0, -6.0, -7.0, -8.0, -9.0, -10.0, -11.5, -13.0,
                        -15.0, -17.5, -20.0, -24.0, -30.0])
@@ -106,12 +106,7 @@ def quad(v, x, y, psi, speed, axes):
     i, fx = _grid_index(x, axes[0], axes[1], axes[2], int(axes[3]))
     j, fy = _grid_index(y, axes[4], axes[5], axes[6], int(axes[7]))
     l, fv = _grid_index(speed, 0.0, axes[11], axes[12], int(axes[13]))
-    n_p = int(axes[10])
-    fp = (psi - axes[8]) / axes[9]
-    fp -= n_p * math.floor(fp / n_p)
-    k = min(int(fp), n_p - 1)
-    fp -= k
-    k1 = (k + 1) % n_p
+    k, k1, fp = _periodic_cell(psi, axes[8], axes[9], int(axes[10]))
     total = 0.0
     for a in range(2):
         wa = fx if a else 1.0 - fx

@@ -26,6 +26,7 @@ import numpy as np
 
 from reach import interpolation
 from testbed.pointmass import lift_drag_gravity
+from testbed.rlv_systems import _periodic_cell
 from testbed.winds import wind_bound
 
 MIN_DESCENT_RAD = math.radians(0.5)  # shallower: read by plain interpolation
@@ -173,12 +174,7 @@ def level_value(vf, level, x, y, psi):
     sy = (min(max(y, lo[2]), hi[2]) - lo[2]) / dx[2]
     j = min(int(sy), shape[2] - 2)
     fy = sy - j
-    n = shape[3]
-    sp = (psi - lo[3]) / dx[3]
-    sp -= n * math.floor(sp / n)
-    k0 = min(int(math.floor(sp)), n - 1)
-    k1 = 0 if k0 == n - 1 else k0 + 1
-    fp = sp - k0
+    k0, k1, fp = _periodic_cell(psi, lo[3], dx[3], shape[3])
     base = level * strides[0] + i * strides[1] + j * strides[2]
     a0, a1 = base + k0 * strides[3], base + k1 * strides[3]
     ox, oy = strides[1], strides[2]

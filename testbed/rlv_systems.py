@@ -614,17 +614,22 @@ def _grid_index(q, s, lo, step, n):
 
 
 @nb.njit(**_JIT)
+def _periodic_cell(psi, lo, step, n):
+    """(cell index, the next one, fraction) of angle psi rad on a periodic axis of n nodes
+    lo + i step."""
+    f = (psi - lo) / step
+    f -= n * math.floor(f / n)
+    k = min(int(f), n - 1)
+    return k, (k + 1) % n, f - k
+
+
+@nb.njit(**_JIT)
 def _trilinear(v, x, y, psi, axes):
     """V at physical (x ft, y ft, psi rad); axes = [s_x, x_lo, dx, n_x, s_y, y_lo, dy, n_y,
     psi_lo, dpsi, n_psi]; psi periodic."""
     i, fx = _grid_index(x, axes[0], axes[1], axes[2], int(axes[3]))
     j, fy = _grid_index(y, axes[4], axes[5], axes[6], int(axes[7]))
-    n_p = int(axes[10])
-    fp = (psi - axes[8]) / axes[9]
-    fp -= n_p * math.floor(fp / n_p)
-    k = min(int(fp), n_p - 1)
-    fp -= k
-    k1 = (k + 1) % n_p
+    k, k1, fp = _periodic_cell(psi, axes[8], axes[9], int(axes[10]))
     c00 = v[i, j, k] + fp * (v[i, j, k1] - v[i, j, k])
     c01 = v[i, j + 1, k] + fp * (v[i, j + 1, k1] - v[i, j + 1, k])
     c10 = v[i + 1, j, k] + fp * (v[i + 1, j, k1] - v[i + 1, j, k])
