@@ -59,6 +59,7 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from importlib.metadata import version
+from multiprocessing import connection as mp_connection
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -134,8 +135,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     security = dask_security(scheduler, scn) if scheduler is not None else None
 
     from testbed import envelope as envelope_mod
-    from testbed.flyrun import check_flyable, setup
-    check_flyable(scn)
+    from testbed.flyrun import setup
     problem = envelope_mod.Problem.from_scenario(scn)
     env, env_cache_path, _loaded = envelope_mod.compute_or_load(problem, envelope_mod.cache_dir(), progress)
     setup(scn, env, out_dir / ENVELOPE_FILE)  # what fly_run checks once per scenario, checked before any output
@@ -471,18 +471,21 @@ class _Pool:
     def _reap(self, processes):
         """Wait REAP_AFTER_S for workers sent SIGTERM to leave, then SIGKILL the ones still
         there (a worker stuck where its SIGTERM handler never runs would otherwise hold the
-        pool's shutdown, and the campaign, for ever). -> the pids killed."""
+        pool's shutdown, and the campaign, for ever). -> the pids killed. A worker has left
+        when its sentinel is ready: joining it here would race the pool's own join of the
+        same child (the loser of two waitpid calls reads no exit code, and a worker that had
+        died on its own would be taken for a stuck one and its death blamed on no run)."""
+        alive = {process.sentinel: process for process in processes}
         deadline = time.monotonic() + REAP_AFTER_S
-        for process in processes:
-            process.join(max(0.0, deadline - time.monotonic()))
-        reaped = set()
-        for process in processes:
-            if process.exitcode is None:
-                process.kill()
-                process.join()
-                reaped.add(process.pid)
-                self.progress(f"worker pid {process.pid} had not left {REAP_AFTER_S:g} s after SIGTERM: killed")
-        return reaped
+        while alive and (left := deadline - time.monotonic()) > 0:
+            for sentinel in mp_connection.wait(list(alive), left):
+                del alive[sentinel]
+        for process in alive.values():
+            process.kill()
+            self.progress(f"worker pid {process.pid} had not left {REAP_AFTER_S:g} s after SIGTERM: killed")
+        if alive:
+            mp_connection.wait(list(alive))  # the kills have landed: the pool's join returns at once
+        return {process.pid for process in alive.values()}
 
     def close(self):
         """Stop: runs not started are cancelled, workers in a run are terminated (SIGTERM:

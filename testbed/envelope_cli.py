@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from testbed import convergence, envelope, scenario
+from testbed import convergence, envelope, scenario, slow_slices
 from testbed.errors import InputError
 from testbed.winds import WindProfile
 
@@ -131,11 +131,11 @@ def _run(args, scn, problem, out, progress, fast_sizes, slow_sizes):
     shutil.copyfile(path, copy)
     written = [copy]
     shares = {"fast (h, V, gamma)": convergence.safe_volume(problem, env.fast, convergence.FAST_AXES),
-              "slow (h, x, y, psi)": convergence.safe_volume(problem, env.slow, convergence.SLOW_AXES)}
+              "slow (h, x, y, psi)": slow_slices.safe_share(env, problem)}
     if not args.no_figures:
         calm_problem = calm(problem)
         calm_env, _p, _l = _envelope(calm_problem, progress, "without wind:")
-        shares["slow without wind"] = convergence.safe_volume(calm_problem, calm_env.slow, convergence.SLOW_AXES)
+        shares["slow without wind"] = slow_slices.safe_share(calm_env, calm_problem)
         started = time.perf_counter()
         progress("figures ...")
         sigmas = problem.wind_bound_sigmas

@@ -14,6 +14,7 @@ from matplotlib.figure import Figure  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from testbed.slow_slices import slow_margins  # noqa: E402
 from testbed.units import DEG_PER_RAD, FPS_PER_KT  # noqa: E402
 
 SAMPLES = 120
@@ -37,9 +38,10 @@ def fast_inside(env, h, v, gamma):
 
 
 def slow_inside(env, h, x, y, psi=0.0):
-    """Whether (h, x, y ft) arrays of one shape are in the slow safe set at heading psi (rad)."""
-    g = env.grid_state(_states(np.size(h), h=h, x=x, y=y, psi=np.full(np.size(h), psi)))[:, [0, 1, 2, 5]]
-    return np.asarray(env.slow.contains(g)).reshape(np.shape(h))
+    """Whether (h, x, y ft) arrays of one shape are in the slow safe set at heading psi (rad)
+    (testbed.slow_slices: for the energy-aware value, at some airspeed)."""
+    margins = slow_margins(env, _states(np.size(h), h=h, x=x, y=y, psi=np.full(np.size(h), psi)))
+    return (margins >= 0.0).reshape(np.shape(h))
 
 
 def fast_safe_set(env, problem, path, altitudes_ft=None):

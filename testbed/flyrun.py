@@ -46,6 +46,7 @@ from testbed.initial import initial_state, streams, trim_alpha
 from testbed.mcaplog import McapRunWriter
 from testbed.record import FlightRecord
 from testbed.sim import RLVSim
+from testbed.slow_slices import has_speed_axis, slow_margins
 from testbed.stretch import to_grid, to_physical
 from testbed.units import FPS_PER_KT, RAD_PER_DEG
 from testbed.winds import WindProfile, sample_profile
@@ -365,23 +366,33 @@ def _row(s, run_index, state0, margin0, group, data, sim, controller, end, wall0
     return {k: row[k] for k in RUN_COLUMNS}
 
 
-def envelope_slice(envelope, points_h=41, points_x=121):
+def envelope_slice(envelope, points_h=41, per_cell_x=2):
     """Points (m, 3) with columns (h, x, y) in ft on the boundary of the slow safe set in
-    the plane y = 0 at psi = 0 (heading down the runway): where the slow value changes
-    sign between neighbouring nodes of a points_h x points_x sampling of (h >= 0, x),
-    uniform in the grid's own (stretched) coordinates, linearly interpolated. A cheap
-    picture of the envelope's reach for the rerun view; computed once per envelope."""
-    vf = envelope.slow
+    the plane y = 0 at psi = 0 (heading down the runway): where the slow margin
+    (testbed.slow_slices) changes sign between neighbouring nodes of a sampling of
+    (h >= 0, x), in x the grid's nodes and per_cell_x samples a cell (so the margin is
+    linear between samples and the crossing exact), in h points_h uniform in its grid
+    coordinate (the energy-aware value: its stored levels), linearly interpolated. A cheap picture of the envelope's reach for the rerun view; computed
+    once per envelope."""
     stretch = envelope.meta.get("stretch", {})
     (hs, hc), (xs, xc) = (tuple(stretch.get(k, (0.0, 0.0))) for k in ("h", "x"))
-    lo, hi = vf.grid.lo, vf.grid.hi
-    gh = np.linspace(max(float(lo[0]), float(to_grid(0.0, hs, hc))), float(hi[0]), points_h)
-    gx = np.linspace(float(lo[1]), float(hi[1]), points_x)
+    lo, hi = envelope.slow.grid.lo, envelope.slow.grid.hi
+    if has_speed_axis(envelope):  # its h axis is the index of its levels
+        levels = np.asarray(envelope.slow.metadata["levels_ft"], dtype=np.float64)
+        heights = levels[levels >= -1e-6]
+        gh = np.arange(len(heights), dtype=np.float64)
+        def height(g):
+            return np.interp(g, gh, heights)
+    else:
+        gh = np.linspace(max(float(lo[0]), float(to_grid(0.0, hs, hc))), float(hi[0]), points_h)
+        def height(g):
+            return to_physical(g, hs, hc)
+    edge = 1e-9 * (float(hi[1]) - float(lo[1]))  # off the grid by round-off reads NaN
+    gx = np.linspace(float(lo[1]) + edge, float(hi[1]) - edge, per_cell_x * (envelope.slow.grid.shape[1] - 1) + 1)
     mesh_h, mesh_x = np.meshgrid(gh, gx, indexing="ij")
-    points = np.column_stack([mesh_h.ravel(), mesh_x.ravel(), np.full(mesh_h.size, float(to_grid(0.0, *stretch.get("y", (0.0, 0.0))))),
-                              np.zeros(mesh_h.size)])
-    sign = 1.0 if vf.metadata["set"] == "V >= 0" else -1.0
-    v = sign * np.asarray(vf.value(points)).reshape(mesh_h.shape)
+    states = np.zeros((mesh_h.size, 6))
+    states[:, 0], states[:, 1] = height(mesh_h.ravel()), to_physical(mesh_x.ravel(), xs, xc)
+    v = slow_margins(envelope, states).reshape(mesh_h.shape)
     out = []
     for axis in (0, 1):  # crossings between neighbours along h, then along x
         a, b = (v[:-1], v[1:]) if axis == 0 else (v[:, :-1], v[:, 1:])
@@ -389,18 +400,8 @@ def envelope_slice(envelope, points_h=41, points_x=121):
         f = a[i, j] / (a[i, j] - b[i, j])
         h = gh[i] + (f * (gh[i + 1] - gh[i]) if axis == 0 else 0.0)
         x = gx[j] + (f * (gx[j + 1] - gx[j]) if axis == 1 else 0.0)
-        out.append(np.column_stack([to_physical(h, hs, hc), to_physical(x, xs, xc), np.zeros(len(i))]))
+        out.append(np.column_stack([height(h), to_physical(x, xs, xc), np.zeros(len(i))]))
     return np.concatenate(out)
-
-
-def check_flyable(scenario):
-    """Refuse, before any envelope is computed, a scenario whose envelope the flights
-    cannot use yet: the energy-aware slow value ([envelope] slow_speed_axis) has a V axis
-    that the report's and the rerun view's envelope slices do not read."""
-    if scenario.raw["envelope"].get("slow_speed_axis", False):
-        raise InputError(f"{scenario.source}: [envelope] slow_speed_axis = true: flights and campaigns do not "
-                         "support the energy-aware slow value yet (expected false); measure it with "
-                         "benchmarks/consistency.py")
 
 
 def fly_command(args):
@@ -410,7 +411,6 @@ def fly_command(args):
     from testbed.rerunlog import write_rerun
 
     scn = scenario_module.load(args.scenario)
-    check_flyable(scn)
     runs = scn.raw["campaign"]["runs"]
     if not 0 <= args.run_index < runs:
         raise InputError(f"{scn.source}: --run {args.run_index}: the scenario has runs 0 to {runs - 1} ([campaign] runs = {runs})")

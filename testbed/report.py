@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from testbed import scenario as scenario_mod
+from testbed.slow_slices import slow_margins
 from testbed.store import FILENAME, Store
 from testbed.units import FPS_PER_KT
 
@@ -264,13 +265,12 @@ def read_track(mcap_path):
 
 
 def _slow_slice(envelope, h_ft, psi_rad, x_ft, y_ft):
-    """The slow envelope's margin (positive inside) on the (x, y) mesh at one h and psi."""
+    """The slow envelope's margin (positive inside; testbed.slow_slices) on the (x, y) mesh
+    at one h and psi."""
     X, Y = np.meshgrid(x_ft, y_ft)
     states = np.zeros((X.size, 6))
     states[:, 0], states[:, 1], states[:, 2], states[:, 5] = h_ft, X.ravel(), Y.ravel(), psi_rad
-    g = envelope.grid_state(states)[:, [0, 1, 2, 5]]
-    sign = 1.0 if envelope.slow.metadata["set"] == "V >= 0" else -1.0
-    return X, Y, (sign * envelope.slow.value(g)).reshape(X.shape)
+    return X, Y, slow_margins(envelope, states).reshape(X.shape)
 
 
 def _profile_slice(envelope, x_ft, h_ft):
@@ -278,9 +278,7 @@ def _profile_slice(envelope, x_ft, h_ft):
     X, H = np.meshgrid(x_ft, h_ft)
     states = np.zeros((X.size, 6))
     states[:, 0], states[:, 1] = H.ravel(), X.ravel()
-    g = envelope.grid_state(states)[:, [0, 1, 2, 5]]
-    sign = 1.0 if envelope.slow.metadata["set"] == "V >= 0" else -1.0
-    return X, H, (sign * envelope.slow.value(g)).reshape(X.shape)
+    return X, H, slow_margins(envelope, states).reshape(X.shape)
 
 
 def envelope_profile_strips(envelope, domain, n=121):

@@ -17,6 +17,7 @@ import sqlite3
 import subprocess
 import sys
 import time
+from multiprocessing import get_context
 from pathlib import Path
 
 import pytest
@@ -278,7 +279,6 @@ def _fly_in_a_worker(scn, env_path, out, tracks, k):
 def test_a_worker_stopped_by_sigterm_in_a_run_finalises_its_log(setup, cache, tmp_path):
     """SIGTERM to a pool worker in the middle of a run (slow: guidance at 1000 Hz): the run's
     log is closed valid as run-K.interrupted.mcap, and the worker dies of SIGTERM."""
-    from multiprocessing import get_context
 
     from testbed.mcaplog import INTERRUPTED_METADATA_NAME
     path = tmp_path / "slow.toml"
@@ -340,9 +340,10 @@ def _kills(out_dir, k):
     return marker.read_text().split() if marker.is_file() else []
 
 
-def _deaf_to_sigterm():
-    """A spawned process's target: stuck where SIGTERM does nothing."""
+def _deaf_to_sigterm(deaf):
+    """A spawned process's target: stuck where SIGTERM does nothing (`deaf` set once so)."""
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    deaf.set()
     time.sleep(600)
 
 
@@ -351,18 +352,34 @@ def test_a_worker_that_does_not_leave_after_sigterm_is_killed():
     (found: a worker blocked on a lock of the pool's queue that a killed worker held) would
     hold the campaign for ever. _Pool._reap kills it REAP_AFTER_S after the SIGTERM, and
     the death is not blamed on a run."""
-    from multiprocessing import get_context
     from types import SimpleNamespace
-    proc = get_context("spawn").Process(target=_deaf_to_sigterm)
+    deaf = get_context("spawn").Event()
+    proc = get_context("spawn").Process(target=_deaf_to_sigterm, args=(deaf,))
     proc.start()
-    time.sleep(1.0)  # let it ignore SIGTERM
+    assert deaf.wait(60)  # a start-up slower than a fixed sleep let SIGTERM in before SIG_IGN
     proc.terminate()
     lines, began = [], time.monotonic()
     reaped = campaign._Pool._reap(SimpleNamespace(progress=lines.append), [proc])
+    proc.join()
     assert reaped == {proc.pid} and proc.exitcode == -signal.SIGKILL
     assert campaign.REAP_AFTER_S <= time.monotonic() - began < campaign.REAP_AFTER_S + 5
     assert lines == [f"worker pid {proc.pid} had not left {campaign.REAP_AFTER_S:g} s after SIGTERM: killed"]
     assert campaign._dead_runs([proc], "/nonexistent", reaped) == {}
+
+
+def test_a_worker_that_died_on_its_own_is_not_taken_for_a_stuck_one():
+    """The pool's manager thread joins a dead worker while _reap waits for it, and the
+    loser of two waitpid calls on one child reads no exit code. When _reap joined, about 1
+    in 10 such deaths read as still alive (found in CI: a run's death went unblamed and it
+    was flown a third time). Here the test collects the exit status first, as the pool's
+    thread does when it wins."""
+    from types import SimpleNamespace
+    proc = get_context("spawn").Process(target=time.sleep, args=(0.1,))
+    proc.start()
+    os.waitpid(proc.pid, 0)  # the status is gone: a join now reads no exit code
+    lines = []
+    assert campaign._Pool._reap(SimpleNamespace(progress=lines.append), [proc]) == set()
+    assert lines == []
 
 
 def test_a_worker_killed_in_a_run_is_retried_in_a_new_pool(setup, cache, monkeypatch):
@@ -474,19 +491,6 @@ def test_bad_scenario_is_refused_before_anything_is_written(tmp_path, case, caps
     assert not out.exists()
     assert main(["campaign", str(path), "--out", str(out)]) == 2
     assert key in capsys.readouterr().err and not out.exists()
-
-
-def test_an_energy_aware_envelope_is_refused_before_it_is_computed(tmp_path, monkeypatch, capsys):
-    """Campaigns and flights cannot use the slow_speed_axis envelope yet: refused at once
-    (no envelope computed, no folder), naming the file and the key."""
-    monkeypatch.setenv("GLIDEBACK_CACHE", str(tmp_path / "cache"))
-    path = tmp_path / "energy.toml"
-    path.write_text(SCENARIO.replace("[envelope]\n", "[envelope]\nslow_speed_axis = true\n"))
-    with pytest.raises(InputError, match=r"energy.toml: \[envelope\] slow_speed_axis = true: .*expected false"):
-        run_campaign(path, tmp_path / "out", workers=1, **QUIET)
-    assert main(["fly", str(path), "--run", "0", "--out", str(tmp_path / "fly")]) == 2
-    assert "slow_speed_axis" in capsys.readouterr().err
-    assert not (tmp_path / "out").exists() and not (tmp_path / "fly").exists() and not (tmp_path / "cache").exists()
 
 
 def test_run_setup_errors_leave_no_output_folder(setup, tmp_path, cache):

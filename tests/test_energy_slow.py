@@ -1,7 +1,8 @@
 """The energy-aware slow problem (testbed.energy_slow, envelope key slow_speed_axis) on a
 small grid: its touchdown target holds the speed band, it is neither empty nor
-everything, and the value realises itself in its own model (benchmarks/
-energy_model_check.py's flight)."""
+everything, the value realises itself in its own model (benchmarks/
+energy_model_check.py's flight), its pictures read it at the best airspeed
+(testbed.slow_slices), and JSBSim flies it with the safety controller."""
 
 import math
 import sys
@@ -10,7 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from testbed import envelope, scenario
+import reach
+from testbed import energy_read, envelope, scenario, slow_slices
+from testbed.flyrun import envelope_slice, fly_run
 from testbed.units import FPS_PER_KT
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -30,7 +33,7 @@ def small(tmp_path_factory):
     path.write_text(SMALL)
     problem = envelope.Problem.from_scenario(scenario.load(path))
     env, _file, _loaded = envelope.compute_or_load(problem, folder / "cache", progress=lambda _m: None)
-    return problem, env
+    return problem, env, path, _file
 
 
 def _state(h, x, v_kt, gamma_deg):
@@ -38,7 +41,7 @@ def _state(h, x, v_kt, gamma_deg):
 
 
 def test_the_runway_level_holds_the_touchdown_speed_band(small):
-    problem, env = small
+    problem, env, _path, _file = small
     levels = np.array(env.slow.metadata["levels_ft"])
     ground = env.slow.values[int(np.flatnonzero(np.isclose(levels, 0.0))[0])]
     v_nodes = env.slow.grid.coordinate_vectors[4]
@@ -49,7 +52,7 @@ def test_the_runway_level_holds_the_touchdown_speed_band(small):
 
 
 def test_the_envelope_is_neither_empty_nor_everything(small):
-    _problem, env = small
+    _problem, env, _path, _file = small
     share = float(np.mean(env.slow.values[3:] <= 0.0))
     assert 1e-4 < share < 0.5, share
 
@@ -57,7 +60,7 @@ def test_the_envelope_is_neither_empty_nor_everything(small):
 def test_the_value_lands_in_its_own_model_from_inside(small):
     """From inside states, the march's own model flown with the plan read at every level
     against the plan's worst wind corner lands within every limit."""
-    problem, env = small
+    problem, env, _path, _file = small
     args = envelope.energy_read_args(env)
     t = problem.touchdown
     rng = np.random.default_rng(5)
@@ -72,3 +75,76 @@ def test_the_value_lands_in_its_own_model_from_inside(small):
         assert abs(x) <= t.x_half_ft and abs(y) <= t.y_half_ft and abs(psi) <= t.psi_half_rad, (s, td)
         assert t.min_speed_fps <= v <= t.max_speed_fps and sink <= t.max_sink_fps, (s, td)
     
+
+def test_the_pictures_projection_agrees_with_the_controllers_reading(small):
+    """The pictures' projection (best V node, then interpolated) against the controller's
+    reading (testbed.energy_read: the march's step from the level below) at every V node,
+    best kept: measured 93.5 % agreement on random positions, 97 % away from the
+    boundary (|reading| > 0.1)."""
+    _problem, env, _path, _file = small
+    args = envelope.energy_read_args(env)
+    rng = np.random.default_rng(4)
+    states = np.zeros((2000, 6))
+    states[:, 0] = rng.uniform(0.0, 2500.0, len(states))
+    states[:, 1] = rng.uniform(-12000.0, 3000.0, len(states))
+    states[:, 2] = rng.uniform(-5000.0, 5000.0, len(states))
+    states[:, 5] = rng.uniform(-math.pi, math.pi, len(states))
+    pictured = slow_slices.slow_margins(env, states)
+    read = np.full(len(states), -np.inf)
+    for v in env.slow.grid.coordinate_vectors[4]:
+        at = states.copy()
+        at[:, 3] = v
+        read = np.maximum(read, energy_read.reads(at, *args))
+    agree = (pictured >= 0.0) == (read >= 0.0)
+    assert np.all(np.isfinite(pictured)) and 0.02 < np.mean(read >= 0.0) < 0.5
+    assert np.mean(agree) > 0.9 and np.mean(agree[np.abs(read) > 0.1]) > 0.95
+
+
+def _with_values(env, values):
+    slow = reach.ValueFunction(env.slow.grid, values.astype(np.float32), env.slow.metadata)
+    return envelope.Envelope(env.fast, slow, None, env.meta)
+
+
+def test_the_volume_share_weighs_heights_by_their_levels(small):
+    """safe_share on made-up values: everything inside is 1; inside at one V node only is
+    still 1 (some airspeed); inside on the levels up to h_j is the share of the height
+    their cells cover, (h_j + h_j+1) / 2 over the ceiling."""
+    problem, env, _path, _file = small
+    inside, outside = -np.ones(env.slow.grid.shape), np.ones(env.slow.grid.shape)
+    assert slow_slices.safe_share(_with_values(env, inside), problem) == pytest.approx(1.0)
+    one_speed = outside.copy()
+    one_speed[..., 3] = -1.0
+    assert slow_slices.safe_share(_with_values(env, one_speed), problem) == pytest.approx(1.0)
+    levels = np.array(env.slow.metadata["levels_ft"])
+    j = int(np.searchsorted(levels, 0.4 * problem.domain.max_altitude_ft))
+    low = outside.copy()
+    low[: j + 1] = -1.0
+    share = slow_slices.safe_share(_with_values(env, low), problem)
+    assert share == pytest.approx(0.5 * (levels[j] + levels[j + 1]) / problem.domain.max_altitude_ft)
+
+
+def test_the_rerun_slice_lies_on_the_boundary(small):
+    _problem, env, _path, _file = small
+    points = envelope_slice(env)
+    assert len(points) > 10 and np.all(points[:, 0] >= 0.0) and np.all(points[:, 2] == 0.0)
+    states = np.column_stack([points[:, :3], np.zeros((len(points), 3))])
+    margins = slow_slices.slow_margins(env, states)
+    # sampled at the levels and at the x nodes (two a cell), the margin is linear between
+    # samples: the crossings are exact (to the 1e-9 cell the sampling keeps off the edges)
+    assert np.all(np.isfinite(margins)) and np.max(np.abs(margins)) < 1e-5
+
+
+def test_jsbsim_flies_the_energy_aware_envelope_with_the_controller(small, tmp_path):
+    """A careless-pilot flight guarded by the controller reading the energy-aware value:
+    it starts inside with the margin, and the margin is read (finite) all the way down."""
+    _problem, _env, _path, file = small
+    path = tmp_path / "fly.toml"
+    path.write_text(SMALL.replace("[initial]\n", '[initial]\ndistribution = "inside"\nmargin = 0.05\n')
+                    + '[guidance]\nnominal = "pilot"\n[controller]\nenabled = true\n')
+    scn = scenario.load(path)
+    env, env_file, loaded = envelope.compute_or_load(envelope.Problem.from_scenario(scn), file.parent,
+                                                     progress=lambda _m: None)
+    assert loaded and env_file == file
+    row = fly_run(scn, 0, None, env, env_file, log_mcap=False)
+    assert row["grp"] == "inside" and row["margin0"] >= 0.05
+    assert np.isfinite(row["min_margin"]) and row["sim_s"] > 10.0

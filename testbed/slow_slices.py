@@ -1,0 +1,57 @@
+"""The slow safe set's margin at positions (h, x, y, psi), for its pictures, its rerun
+boundary and its volume, whatever the slow value's axes.
+
+The 4-D slow value (h, x, y, psi) is interpolated at the position. The energy-aware one
+(testbed.energy_slow: a V axis, its h axis the index of its stored levels) is first
+projected on (h, x, y, psi) by its best V node (a position is inside when one of the
+axis's airspeeds is safe from it), then interpolated the same way, linearly in height
+between stored levels. The controller reads neither: it reads the state's own V by the
+march's own step from the level below (testbed.energy_read, ~0.3 ms a reading, too slow
+for the 10^5 positions of a figure); tests/test_energy_slow.py measures how often the
+two agree on the projection."""
+
+import numpy as np
+
+import reach
+from testbed.envelope import stretches
+
+
+def has_speed_axis(env):
+    return bool(env.slow.metadata.get("speed_axis", False))
+
+
+def slow_margins(env, states):
+    """Slow margins (n,), dimensionless, positive inside, NaN off the slow grid, of states
+    (n, 6) (h, x, y, V, gamma, psi in ft, ft/s, rad; V and gamma are not read)."""
+    states = np.ascontiguousarray(np.atleast_2d(states), dtype=np.float64)
+    sign = 1.0 if env.slow.metadata["set"] == "V >= 0" else -1.0
+    points = env.grid_state(states)[:, [0, 1, 2, 5]]
+    if not has_speed_axis(env):
+        return sign * np.asarray(env.slow.value(points), dtype=np.float64)
+    grid = env.slow.grid
+    best = env.slow.values.max(axis=4) if sign > 0 else env.slow.values.min(axis=4)
+    projected = reach.ValueFunction(reach.Grid(grid.lo[:4], grid.hi[:4], grid.shape[:4], periodic=(3,)),
+                                    best, dict(env.slow.metadata, speed_axis=False))
+    levels_ft = np.asarray(env.slow.metadata["levels_ft"], dtype=np.float64)
+    points[:, 0] = np.interp(states[:, 0], levels_ft, grid.coordinate_vectors[0])
+    return sign * np.asarray(projected.value(points), dtype=np.float64)
+
+
+def safe_share(env, problem):
+    """Share in [0, 1] of the flight domain's (h, x, y, psi) volume where the slow value
+    says safe at its nodes (for the energy-aware value: at some node of its V axis), each
+    node weighted by its physical dual cell (testbed.convergence.volume_fraction)."""
+    import reach
+    from testbed import convergence
+    if not has_speed_axis(env):
+        return convergence.safe_volume(problem, env.slow, convergence.SLOW_AXES)
+    safe = convergence.safe_nodes(env.slow).any(axis=4)
+    levels_ft = np.asarray(env.slow.metadata["levels_ft"], dtype=np.float64)
+    edges = np.concatenate([[levels_ft[0]], 0.5 * (levels_ft[1:] + levels_ft[:-1]), [levels_ft[-1]]])
+    h_weights = np.clip(np.minimum(edges[1:], problem.domain.max_altitude_ft) - np.maximum(edges[:-1], 0.0), 0.0, None)
+    grid = env.slow.grid
+    plane = reach.Grid(grid.lo[1:4], grid.hi[1:4], grid.shape[1:4], periodic=(2,))  # (x, y, psi)
+    axes = ("x", "y", "psi")
+    scales, ranges = stretches(problem, axes, True), convergence.domain_ranges(problem, axes)
+    per_level = np.array([convergence.volume_fraction(level, plane, scales, ranges) for level in safe])
+    return float(np.dot(h_weights, per_level) / h_weights.sum())
