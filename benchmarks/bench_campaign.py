@@ -11,8 +11,12 @@ loading in each campaign). Each timed campaign runs in a fresh interpreter, as
 into a fresh folder, and its time runs from the start of flying to the last row: it
 includes starting the worker processes (or, with 1 worker, warming up this process),
 opening the rerun recording and writing the store, the MCAP logs and the recording, but
-not the report. Also reported: the time to the first row (start-up). Medians over the
-repeats, 1 and 2 workers interleaved. Targets: 2 workers at least 1.8 times the
+not the report. Also reported: the time to the first row (start-up), and the machine's
+own two-process speedup, measured between the campaigns of each repeat: a fixed
+pure-Python loop timed inside one process and inside each of two at once (on a shared
+virtual machine the second core is not always a whole one, and no campaign scales
+better than that). Medians over the repeats, 1 and 2 workers and the baseline
+interleaved. Targets: 2 workers at least 1.8 times the
 throughput of 1; at least 60 % of the wall time inside JSBSim. Prints one JSON object as its last line.
 """
 
@@ -58,6 +62,28 @@ def _one(path, workers, folder):
     return json.loads(proc.stdout.splitlines()[-1])
 
 
+BASELINE_LOOP = 15_000_000  # iterations of the baseline's loop: about 1 s on this machine
+
+
+def _spin(n):
+    """The baseline's work in one process: seconds for n iterations of a pure-Python loop."""
+    began, total = time.perf_counter(), 0
+    for i in range(n):
+        total += i * i
+    return time.perf_counter() - began
+
+
+def machine_speedup():
+    """Two copies of _spin at once against one, in spawned processes that are started
+    before the clock: 2 x (one's seconds) / (the slower of the two's)."""
+    from multiprocessing import get_context
+    with get_context("spawn").Pool(2) as pool:
+        pool.map(_spin, [1000, 1000])  # both started
+        alone = pool.apply(_spin, (BASELINE_LOOP,))
+        together = pool.map(_spin, [BASELINE_LOOP, BASELINE_LOOP])
+    return 2.0 * alone / max(together)
+
+
 def _fly(path, out, workers):
     """Fly the campaign in this process and print its figures as JSON."""
     marks = {}
@@ -95,11 +121,13 @@ def main():
     with tempfile.TemporaryDirectory() as folder:
         path = scenario_copy(args.scenario, args.runs, folder)
         result["runs"] = scenario.load(path).raw["campaign"]["runs"]
-        runs = {1: [], 2: []}
+        runs, baseline = {1: [], 2: []}, []
         for i in range(args.repeats):  # interleaved, so that a change in the machine's load hits both
             for workers, trials in runs.items():
                 trials.append(_one(path, workers, folder))
                 say(f"{workers} worker(s), repeat {i + 1}: {trials[-1]}")
+                baseline.append(machine_speedup())
+                say(f"  machine's two-process speedup: {baseline[-1]:.2f}")
         for workers, trials in runs.items():
             result[f"workers_{workers}"] = {
                 "runs_per_s": [round(t["runs_per_s"], 4) for t in trials],
@@ -109,6 +137,8 @@ def main():
                 "jsbsim_fraction_of_run_wall_median": statistics.median(t["jsbsim_of_run_wall"] for t in trials)}
     speedup = result["workers_2"]["runs_per_s_median"] / result["workers_1"]["runs_per_s_median"]
     result.update(speedup_2_vs_1=speedup, scaling_efficiency=speedup / 2,
+                  machine_speedup_2_vs_1=[round(b, 3) for b in baseline],
+                  machine_speedup_2_vs_1_median=statistics.median(baseline),
                   load_average_1min_after=os.getloadavg()[0],
                   targets={"speedup_2_vs_1": TARGET_SPEEDUP, "jsbsim_fraction": TARGET_JSBSIM},
                   meets_speedup=speedup >= TARGET_SPEEDUP,

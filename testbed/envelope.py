@@ -201,8 +201,14 @@ def _live(problem, names, grid, reach_avoid, ceiling_ft=None, stretch_gamma=Fals
     ranges = dict(h=(0.0, ceiling_ft or d.max_altitude_ft), x=(d.min_x_ft, d.max_x_ft), y=(-d.max_abs_y_ft, d.max_abs_y_ft),
                   V=(d.min_speed_fps, d.max_speed_fps), gamma=(d.min_gamma_rad, d.max_gamma_rad),
                   psi=(-np.inf, np.inf))
-    return np.array([float(to_grid(b, s, c)) for name, (s, c) in zip(names, stretches(problem, names, True, stretch_gamma))
-                     for b in ranges[name]])
+    # a node on a constraint is live: the bounds are widened by a hair, as a node placed on
+    # h = 0 by _axis can land at -3e-14 (30 or 45 points: the runway row was then taken
+    # for ended, and the fast set all but vanished, 1.4 % of the domain against 47 % at 25)
+    hair = 1e-9 * np.asarray(grid.spacing, dtype=np.float64)
+    bounds = [float(to_grid(b, s, c)) + (hair[k] if j else -hair[k])
+              for k, (name, (s, c)) in enumerate(zip(names, stretches(problem, names, True, stretch_gamma)))
+              for j, b in enumerate(ranges[name])]
+    return np.array(bounds)
 
 
 def fast_grid(problem, reach_avoid):
@@ -466,6 +472,9 @@ def load(path):
         meta = json.loads(str(data["meta"]))
         if meta.get("format") != FORMAT_VERSION:
             raise ValueError(f"format {meta.get('format')!r}, expected {FORMAT_VERSION}")
+        complex_arrays = sorted(k for k, a in data.items() if a.dtype.kind == "c")
+        if complex_arrays:  # numpy would drop the imaginary part with only a warning
+            raise ValueError(f"array {complex_arrays[0]} is complex ({data[complex_arrays[0]].dtype}), expected real numbers")
         sixd = _value_function(data, "sixd") if "sixd__values" in data else None
         return Envelope(_value_function(data, "fast"), _value_function(data, "slow"), sixd, meta)
     except (KeyError, ValueError, TypeError, AttributeError) as exc:

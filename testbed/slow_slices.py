@@ -13,10 +13,12 @@ two agree on the projection."""
 import numpy as np
 
 import reach
+from testbed import convergence
 from testbed.envelope import stretches
 
 
 def has_speed_axis(env):
+    """Whether env's slow value is the energy-aware one (a V axis, testbed.energy_slow)."""
     return bool(env.slow.metadata.get("speed_axis", False))
 
 
@@ -41,8 +43,6 @@ def safe_share(env, problem):
     """Share in [0, 1] of the flight domain's (h, x, y, psi) volume where the slow value
     says safe at its nodes (for the energy-aware value: at some node of its V axis), each
     node weighted by its physical dual cell (testbed.convergence.volume_fraction)."""
-    import reach
-    from testbed import convergence
     if not has_speed_axis(env):
         return convergence.safe_volume(problem, env.slow, convergence.SLOW_AXES)
     safe = convergence.safe_nodes(env.slow).any(axis=4)

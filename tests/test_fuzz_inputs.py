@@ -292,6 +292,19 @@ def test_envelope_files_with_edited_arrays(tmp_path, tiny_envelope, data, rehash
     check(path, use_envelope)
 
 
+def test_an_envelope_with_a_complex_array_is_refused(tmp_path, tiny_envelope):
+    """A complex array, even with a matching content hash, is an error naming it (numpy
+    would cast it to real with only a ComplexWarning, found by the fuzz test above)."""
+    _raw, arrays = tiny_envelope
+    arrays = dict(arrays)
+    arrays["fast__grid_lo"] = arrays["fast__grid_lo"].astype("<c16")
+    arrays["content_hash"] = np.array(envelope._hash_arrays(arrays))
+    path = tmp_path / "complex.npz"
+    np.savez(path, **arrays)
+    with pytest.raises(InputError, match=r"complex.npz: .*array fast__grid_lo is complex \(complex128\), expected real"):
+        envelope.load(path)
+
+
 def test_envelope_files_never_unpickle(tmp_path, tiny_envelope):
     """An object array in the file (which would need pickle) is refused, not loaded."""
     _raw, arrays = tiny_envelope
