@@ -68,8 +68,9 @@ def safe_volume(problem, vf, axes):
 
 
 def study(problem, cache_dir, fast_sizes=FAST_SIZES, slow_sizes=SLOW_SIZES, progress=print):
-    """Rows (problem, points per axis, grid, volume share, change from the previous size,
-    solve wall seconds (from when it was computed), loaded from cache). The fast problem is solved at each size with the
+    """Rows (problem, points per axis (empty for a size given as a shape), grid, volume
+    share, change from the previous size, solve wall seconds (from when it was computed),
+    loaded from cache); a size is points per axis or a shape (one count per axis). The fast problem is solved at each size with the
     coarsest slow grid; the slow one at each size on the scenario's fast grid. Envelopes
     go through the cache like any other, without the 6D check."""
     rows = []
@@ -77,15 +78,16 @@ def study(problem, cache_dir, fast_sizes=FAST_SIZES, slow_sizes=SLOW_SIZES, prog
         previous = None
         for n in sizes:
             spec = dict(problem.spec, sixd_grid=[])
-            spec["fast_grid" if name == "fast" else "slow_grid"] = [n] * len(axes)
+            shape = [n] * len(axes) if isinstance(n, int) else list(n)
+            spec["fast_grid" if name == "fast" else "slow_grid"] = shape
             if name == "fast":
                 spec["slow_grid"] = _PLACEHOLDER_SLOW
             variant = dataclasses.replace(problem, spec=spec)
-            progress(f"convergence: {name} problem at {n} points per axis")
+            progress(f"convergence: {name} problem on {' x '.join(map(str, shape))}")
             env, _path, loaded = envelope.compute_or_load(variant, cache_dir, progress)
             seconds = env.meta["timings"][f"{name}_s"]
             volume = safe_volume(variant, getattr(env, name), axes)
-            rows.append(dict(problem=name, points_per_axis=n, grid=list(getattr(env, name).grid.shape),
+            rows.append(dict(problem=name, points_per_axis=n if isinstance(n, int) else "", grid=list(getattr(env, name).grid.shape),
                              volume=volume, change=None if previous is None else volume - previous,
                              seconds=seconds, loaded=loaded))
             previous = volume

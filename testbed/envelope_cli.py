@@ -108,7 +108,7 @@ def _envelope(problem, progress, label):
 def run(args):
     """The command: args from testbed.cli (scenario, out, convergence, fast_sizes,
     slow_sizes as comma-separated text, no_figures). Returns the exit status."""
-    fast_sizes, slow_sizes = grid_sizes(args.fast_sizes, "--fast-sizes"), grid_sizes(args.slow_sizes, "--slow-sizes")
+    fast_sizes, slow_sizes = grid_sizes(args.fast_sizes, "--fast-sizes", 3), grid_sizes(args.slow_sizes, "--slow-sizes", 4)
     scn = scenario.load(args.scenario)
     problem = envelope.Problem.from_scenario(scn)
     out = Path(args.out) if args.out else Path("runs") / scn.name / "envelope"
@@ -179,13 +179,24 @@ def _run(args, scn, problem, out, progress, fast_sizes, slow_sizes):
     return 0
 
 
-def grid_sizes(text, option):
-    """Grid sizes (points per axis, each >= 8, the scenario's own minimum) from
-    comma-separated text given to `option`."""
-    try:
-        values = [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        values = []
-    if not values or min(values) < 8:
-        raise InputError(f"{option} {text!r}: expected comma-separated grid sizes of at least 8 points per axis")
+def grid_sizes(text, option, ndim):
+    """Grid sizes from comma-separated text given to `option`: each either points per axis
+    (an int) or a shape of ndim counts joined by x ("31x51x37x72": a grid that is not
+    cubic, as the slow problem's must be), every count at least 8 (the scenario's own
+    minimum)."""
+    values = []
+    for item in (v.strip() for v in text.split(",")):
+        if not item:
+            continue
+        try:
+            counts = tuple(int(c) for c in item.split("x"))
+        except ValueError:
+            counts = ()
+        if len(counts) not in (1, ndim) or min(counts, default=0) < 8:
+            values = []
+            break
+        values.append(counts[0] if len(counts) == 1 else counts)
+    if not values:
+        raise InputError(f"{option} {text!r}: expected comma-separated grid sizes, each points per axis or "
+                         f"{ndim} counts joined by x, every count at least 8")
     return values

@@ -141,13 +141,14 @@ def sixd_comparison(categories, nodes, path):
 
 
 def convergence_plot(rows, path):
-    """Safe volume share against points per axis, one panel per problem."""
+    """Safe volume share against points per axis (the geometric mean of the grid's counts,
+    for grids that are not cubic), one panel per problem."""
     fig = Figure(figsize=(9, 3.8), layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, name in zip(axes, ("fast", "slow")):
         mine = [r for r in rows if r["problem"] == name]
-        ax.plot([r["points_per_axis"] for r in mine], [r["volume"] for r in mine], "o-")
-        ax.set(xlabel="points per axis", ylabel="safe share of the flight domain (physical volume)",
+        ax.plot([np.prod(r["grid"]) ** (1.0 / len(r["grid"])) for r in mine], [r["volume"] for r in mine], "o-")
+        ax.set(xlabel="points per axis (geometric mean)", ylabel="safe share of the flight domain (physical volume)",
                title=f"{name} problem")
         ax.grid(alpha=0.3)
     fig.savefig(path, dpi=110)

@@ -89,11 +89,12 @@ def test_second_run_loads_from_the_cache(first_run):
 def test_convergence_table(first_run):
     out = first_run["root"] / "conv"
     status, text = _run(["envelope", str(first_run["scenario"]), "--out", str(out), "--no-figures",
-                         "--convergence", "--fast-sizes", "8,10", "--slow-sizes", "8,9"])
+                         "--convergence", "--fast-sizes", "8,10", "--slow-sizes", "8,9x8x9x10"])
     assert status == 0, text
     rows = [line.split("|")[1:-1] for line in (out / "convergence.md").read_text().splitlines()
             if line.startswith(("| fast", "| slow"))]
-    assert [(r[0].strip(), int(r[1])) for r in rows] == [("fast", 8), ("fast", 10), ("slow", 8), ("slow", 9)]
+    assert [(r[0].strip(), r[1].strip(), r[2].strip()) for r in rows] == [
+        ("fast", "8", "8 x 8 x 8"), ("fast", "10", "10 x 10 x 10"), ("slow", "8", "8 x 8 x 8 x 8"), ("slow", "", "9 x 8 x 9 x 10")]
     volumes = [float(r[3]) for r in rows]
     assert all(0.0 <= v <= 1.0 for v in volumes)
     assert float(rows[1][4]) == pytest.approx(volumes[1] - volumes[0], abs=2e-4)
@@ -132,10 +133,13 @@ def test_sixd_comparison_sorts_every_node(first_run):
     assert (categories[compared & flip] >= 3).all() and (categories[compared & ~flip] <= 2).all()
 
 
-def test_bad_sizes_are_reported(first_run, capsys):
+@pytest.mark.parametrize("option, text", [("--fast-sizes", "30,x"), ("--fast-sizes", "30x30"),
+                                          ("--slow-sizes", "20x20x20"), ("--slow-sizes", "31x51x37x7")])
+def test_bad_sizes_are_reported(first_run, capsys, option, text):
     assert main(["envelope", str(first_run["scenario"]), "--out", str(first_run["root"] / "bad"),
-                 "--convergence", "--fast-sizes", "30,x"]) == 2
-    assert "--fast-sizes" in capsys.readouterr().err
+                 "--convergence", option, text]) == 2
+    err = capsys.readouterr().err
+    assert option in err and repr(text) in err and "at least 8" in err
 
 
 def _stretched_h_grid(scale_ft, ceiling_ft, n):
