@@ -8,7 +8,7 @@ import math
 import numba as nb
 import numpy as np
 
-from testbed.energy_slow import OUTSIDE, _arc, _fast_inside, descend, quad
+from testbed.energy_slow import OUTSIDE, _arc, band_step, quad
 from testbed.queries import stretch
 from testbed.winds import wind_bound
 
@@ -45,12 +45,9 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     wind = wind_bound(wind_altitude_ft, wind_bounds, max(h - 0.5 * drop, 0.0))
     best = 1e300
     for c in range(gammas.shape[0]):
-        good, ve, dp, tt = descend(pm, h, drop, v0, gammas[c], mus[c], limits[0], limits[1], limits[2], limits[3])
+        good, ve, dp, tt = band_step(pm, fast_vf, fmaps, h, drop, v0, gammas[c], mus[c], limits[0], limits[1],
+                                     limits[2], limits[3], k == zero, limits[4], w)
         if not good:
-            continue
-        if k == zero and -ve * math.sin(gammas[c]) > limits[4]:
-            continue
-        if not _fast_inside(fast_vf, fmaps, h - 0.5 * drop, v0, gammas[c], w):
             continue
         length = -drop / math.tan(gammas[c])
         for side in range(-1, 2):

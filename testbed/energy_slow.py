@@ -187,6 +187,21 @@ def _fast_inside(fast_vf, fmaps, h, v, gamma, work):
 
 
 @nb.njit(cache=True)
+def band_step(pm, fast_vf, fmaps, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max, ends_on_runway,
+              max_sink, work):
+    """One pseudo-control (gamma, |mu|) held from h_top down ds ft from V = v0, with the
+    march's admissibility (descend's, the touchdown sink in the band that ends on the
+    runway, (h, V, gamma) at the band's middle in the fast basin): (admissible, V at the
+    bottom ft/s, heading change rad, time s). work: float64 scratch of at least 6."""
+    good, ve, dp, tt = descend(pm, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max)
+    if good and ends_on_runway and -ve * math.sin(gamma) > max_sink:
+        good = False
+    if good and not _fast_inside(fast_vf, fmaps, h_top - 0.5 * ds, v0, gamma, work):
+        good = False
+    return good, ve, dp, tt
+
+
+@nb.njit(cache=True)
 def band_tables(pm, fast_vf, fmaps, h_top, ds, v_nodes, gammas, mus, alpha_lo, alpha_hi, v_min, v_max,
                 ends_on_runway, max_sink):
     """(ok, v_end, dpsi, t) per (V node, control) for the band from h_top down ds ft."""
@@ -196,10 +211,7 @@ def band_tables(pm, fast_vf, fmaps, h_top, ds, v_nodes, gammas, mus, alpha_lo, a
     work = np.empty(6)
     for l in range(n_v):
         for c in range(n_c):
-            good, ve, dp, tt = descend(pm, h_top, ds, v_nodes[l], gammas[c], mus[c], alpha_lo, alpha_hi, v_min, v_max)
-            if good and ends_on_runway and -ve * math.sin(gammas[c]) > max_sink:
-                good = False
-            if good and not _fast_inside(fast_vf, fmaps, h_top - 0.5 * ds, v_nodes[l], gammas[c], work):
-                good = False
-            ok[l, c], v_end[l, c], dpsi[l, c], t[l, c] = good, ve, dp, tt
+            ok[l, c], v_end[l, c], dpsi[l, c], t[l, c] = band_step(
+                pm, fast_vf, fmaps, h_top, ds, v_nodes[l], gammas[c], mus[c], alpha_lo, alpha_hi, v_min, v_max,
+                ends_on_runway, max_sink, work)
     return ok, v_end, dpsi, t
