@@ -18,7 +18,8 @@ between two levels is exactly the march's step from the level below):
   V' = -D - g sin(gamma), psi' = g tan(mu) / V; ground track cot(gamma) ft per ft of
   descent; the wind (a corner of the bound at the band's middle) drifts it for the band's
   time. V, psi and the time are integrated down the band (midpoint rule, SUBSTEPS).
-- admissible where the lift is available (alpha <= alpha_max), V stays in the flight
+- admissible where the lift is available (alpha <= alpha_max), wings level in a band that
+  ends below WINGS_LEVEL_BELOW_FT (wing-tip clearance), V stays in the flight
   domain, (h, V, gamma) at the band's middle (V at its top) is in the fast basin (the flare is still
   possible), and, in the band that ends on the runway, the touchdown sink
   -V sin(gamma) is within the limit;
@@ -43,6 +44,12 @@ GAMMAS_DEG = np.array([-1.0, -1.5, -2.0, -2.5, -3.0, -3.5, -4.0, -5.0, -6.0, -7.
 BANKS_DEG = np.array([0.0, 30.0, 60.0])
 SPEED_STEP_KT = 17.5  # V axis spacing, adjusted so that the touchdown speed limits are nodes
 SUBSTEPS = 4
+# Wing-tip clearance: banked beyond about 36 deg a wing tip (rlv.xml: 10.4 ft outboard of
+# and 7.5 ft above the main gear) is lower than the gear, at 60 deg by 5.3 ft, and the
+# inner loop overshoots a bank change near the ground by up to 10 deg; so a band that ends
+# below this height (ft) is flown wings level (JSBSim campaigns flying the plan from t = 0
+# struck a wing tip in 6 of 40 calm runs without this rule).
+WINGS_LEVEL_BELOW_FT = 20.0
 OUTSIDE = 1.0  # the value where no pseudo-control can fly (outside)
 
 
@@ -191,8 +198,11 @@ def band_step(pm, fast_vf, fmaps, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, 
               max_sink, work):
     """One pseudo-control (gamma, |mu|) held from h_top down ds ft from V = v0, with the
     march's admissibility (descend's, the touchdown sink in the band that ends on the
-    runway, (h, V, gamma) at the band's middle in the fast basin): (admissible, V at the
+    runway, (h, V, gamma) at the band's middle in the fast basin, wings level in a band
+    ending below WINGS_LEVEL_BELOW_FT): (admissible, V at the
     bottom ft/s, heading change rad, time s). work: float64 scratch of at least 6."""
+    if mu != 0.0 and h_top - ds < WINGS_LEVEL_BELOW_FT - 1e-6:
+        return False, v0, 0.0, 0.0
     good, ve, dp, tt = descend(pm, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max)
     if good and ends_on_runway and -ve * math.sin(gamma) > max_sink:
         good = False

@@ -16,7 +16,7 @@ reach the ground, and checks every step near it).
 A run ends at the first ground contact or at a failure, checked at every guidance step:
 - "landed": main gear first, every touchdown limit met (TouchdownLimits.check);
 - "touchdown_violation": a gear contact with some limit missed (reason: which ones);
-- "failure": structural contact; stall (V below the flight domain's min speed); leaving
+- "failure": structural contact (naming the part that struck: "structural contact: tail"); stall (V below the flight domain's min speed); leaving
   the flight domain (ceiling, x and y limits, gamma limits, max speed); the simulated-
   time limit [sim] max_time_s;
 - "error": the simulation itself failed: a NaN or infinite state, the gear below the
@@ -301,7 +301,7 @@ def _loop(s, sim, record, guidance, controller, wind, worst, writer, wall0):
         td = end.touchdown
         record.event(max(td.t, record.events[-1].t), "touchdown", t_s=float(td.t), x_ft=float(td.x), y_ft=float(td.y),
                      sink_rate_fps=float(td.sink_rate), speed_fps=float(td.V), speed_kt=float(td.V / FPS_PER_KT),
-                     psi_deg=math.degrees(td.psi), first_contact=td.first_contact,
+                     psi_deg=math.degrees(td.psi), first_contact=td.first_contact, part=td.part,
                      checks={name: {"value": v, "limit": lim, "ok": bool(ok)} for name, (v, lim, ok) in end.checks.items()},
                      landed=end.outcome == "landed")
     if end.outcome != "landed":
@@ -316,7 +316,7 @@ def _ended(sim, sample, domain, limits, t_max):
         checks = limits.check(td)
         failed = [name for name, (_v, _l, ok) in checks.items() if not ok]
         if td.first_contact == "structure":
-            return _End("failure", "structural contact", td, checks)
+            return _End("failure", f"structural contact: {td.part}" if td.part else "structural contact", td, checks)
         return _End("touchdown_violation" if failed else "landed", ", ".join(failed), td, checks)
     state = sample.state.tolist()
     if not math.isfinite(sum(state)):  # a NaN or an infinity anywhere makes the sum non-finite

@@ -13,12 +13,14 @@ heading `flight-path/psi-gt-rad` minus the runway heading. Bank is the wind-axis
 mu (`fcs/bank-rad`, computed in rlv.xml), not the Euler roll angle.
 """
 
+import functools
 import math
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
+from xml.etree import ElementTree as ET
 
 import numpy as np
 
@@ -107,6 +109,23 @@ class Touchdown:
     psi: float
     sink_rate: float
     first_contact: str  # "main", "nose" or "structure"
+    part: str = ""  # for a structure contact, which: "nose tip", "tail", "left wing tip", ...
+
+
+@functools.lru_cache(maxsize=4)
+def _structure_names(xml_path):
+    """The STRUCTURE contact points of the aircraft file, in file order (JSBSim's
+    contact/unit[3..6] after the three gear), named in lower case with spaces, so that a
+    structural contact can say what struck. Their number must match _READ's four."""
+    try:
+        root = ET.parse(xml_path).getroot()
+    except ET.ParseError as exc:
+        raise InputError(f"{xml_path}: not well-formed XML ({exc})") from None
+    names = [c.get("name", "").lower().replace("_", " ")
+             for c in root.iter("contact") if c.get("type") == "STRUCTURE"]
+    if len(names) != 4:
+        raise InputError(f"{xml_path}: expected 4 STRUCTURE contact points (nose tip, tail, wing tips), found {len(names)}")
+    return tuple(names)
 
 
 def wrap_angle(a):
@@ -161,6 +180,7 @@ class RLVSim:
         self._contact_agl_nodes = [node(p, False) for p in _CONTACT_AGL]
         self._input_nodes = [node(p, False) for p in _INPUTS]
         self._reach_below_gear_ft = self._contact_reach_ft()
+        self._structure_names = _structure_names(Path(aircraft_root) / "aircraft" / "rlv" / "rlv.xml")
         self.jsbsim_s = 0.0  # wall time spent inside fdm.run(), s
         self._check_initial(state0, alpha0)
         self._initialise(state0, alpha0, bank0, wind0, turbulence)
@@ -299,7 +319,8 @@ class RLVSim:
             values = tuple(map(_get, nodes))
             if self.touchdown is None and _contact(values):
                 now = self._sample(values)
-                self.touchdown = self._interpolate_touchdown(self._last if before is None else self._sample(before), now)
+                self.touchdown = self._interpolate_touchdown(self._last if before is None else self._sample(before), now,
+                                                             self._struck_part(values))
                 self._last = now
                 return now
             before = values
@@ -347,7 +368,15 @@ class RLVSim:
                       wow0 > 0.5 or wow1 > 0.5, wow2 > 0.5, s3 + s4 + s5 + s6 > 0.5,
                       (wn * c + we * s, -wn * s + we * c))
 
-    def _interpolate_touchdown(self, before, after):
+    def _struck_part(self, values):
+        """The name of the first structure contact point touching in the _READ values
+        (the aircraft file's contact name, lower case, e.g. "left wing tip"), or ""."""
+        for name, wow in zip(self._structure_names, values[20:24]):
+            if wow > 0.5:
+                return name
+        return ""
+
+    def _interpolate_touchdown(self, before, after, part=""):
         h0, h1 = before.state[0], after.state[0]
         f = 1.0 if h0 <= h1 else min(1.0, max(0.0, h0 / (h0 - h1)))
         s = before.state + f * (after.state - before.state)
@@ -356,5 +385,5 @@ class RLVSim:
         return Touchdown(t=before.t + f * (after.t - before.t), x=s[1], y=s[2], V=s[3],
                          gamma=s[4], psi=wrap_angle(before.state[5] + f * dpsi),
                          sink_rate=before.sink_rate + f * (after.sink_rate - before.sink_rate),
-                         first_contact=kind)
+                         first_contact=kind, part=part if kind == "structure" else "")
 

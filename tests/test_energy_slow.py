@@ -148,3 +148,29 @@ def test_jsbsim_flies_the_energy_aware_envelope_with_the_controller(small, tmp_p
     row = fly_run(scn, 0, None, env, env_file, log_mcap=False)
     assert row["grp"] == "inside" and row["margin0"] >= 0.05
     assert np.isfinite(row["min_margin"]) and row["sim_s"] > 10.0
+
+
+def test_the_plan_is_wings_level_in_the_bands_that_end_near_the_ground(small):
+    """Wing-tip clearance (energy_slow.WINGS_LEVEL_BELOW_FT): a band that ends below it is
+    flown wings level, higher bands may bank. Read at random off-centre, off-heading states
+    (where a turn is what the plan wants) inside each kind of band."""
+    from testbed.energy_slow import WINGS_LEVEL_BELOW_FT
+
+    _problem, env, _path, _file = small
+    args = envelope.energy_read_args(env)
+    levels = np.array(env.slow.metadata["levels_ft"])
+    above = levels[levels >= WINGS_LEVEL_BELOW_FT - 1e-6]
+    rng = np.random.default_rng(9)
+
+    def plan_banks(h_lo, h_hi):
+        plan, banks = np.zeros(4), []
+        for _ in range(300):
+            s = np.array([rng.uniform(h_lo, h_hi), rng.uniform(-3000.0, -200.0), rng.uniform(-150.0, 150.0),
+                          rng.uniform(180.0, 215.0) * FPS_PER_KT, math.radians(-3.0), rng.uniform(-0.3, 0.3)])
+            energy_read.read(s, *args, plan)
+            banks.append(plan[1])
+        return np.array(banks)
+
+    assert np.all(plan_banks(1.0, WINGS_LEVEL_BELOW_FT - 1.0) == 0.0)
+    higher = plan_banks(above[1] + 1.0, above[3])
+    assert np.any(higher != 0.0)

@@ -172,3 +172,23 @@ def test_quiet_no_banner(capfd):
     RLVSim([1000.0, 0.0, 0.0, 300.0, -0.1, 0.0]).step(10)
     out, _err = capfd.readouterr()
     assert "JSBSim" not in out
+
+
+@pytest.mark.parametrize("bank_deg, part", [(50.0, "right wing tip"), (-50.0, "left wing tip")])
+def test_a_structural_contact_names_the_part_that_struck(bank_deg, part):
+    # Banked 50 deg, the low wing tip hangs about 3 ft below the main gear (tip 10.4 ft
+    # outboard of and 7.5 ft above the gear: the tips touch first beyond about 36 deg).
+    sim = RLVSim([6.0, -500.0, 0.0, 170 * KT, math.radians(-3.0), 0.0], alpha0=math.radians(10.0),
+                 bank0=math.radians(bank_deg))
+    sim.command(math.radians(10.0), math.radians(bank_deg))
+    while sim.touchdown is None and sim.read().t < 10.0:
+        sim.step()
+    td = sim.touchdown
+    assert td is not None and td.first_contact == "structure" and td.part == part
+
+
+def test_a_gear_contact_names_no_part():
+    sim = RLVSim([6.0, -500.0, 0.0, 170 * KT, math.radians(-3.0), 0.0], alpha0=math.radians(10.0))
+    while sim.touchdown is None and sim.read().t < 10.0:
+        sim.step()
+    assert sim.touchdown.first_contact == "main" and sim.touchdown.part == ""

@@ -156,3 +156,18 @@ def test_a_flight_model_failing_mid_run_is_an_error_row_with_a_whole_log(glide, 
     # 40 guidance steps logged once each; the NaN sample (or none, after the exception) is not
     assert len(times) == 40 and np.all(np.diff(times) > 0.0)
     assert events[-1]["detail"] == {"outcome": "error", "reason": row["reason"]}
+
+
+def test_a_structural_contact_is_a_failure_that_names_the_part():
+    from types import SimpleNamespace
+
+    from testbed.constraints import TouchdownLimits
+    from testbed.sim import Touchdown
+
+    def end(kind, part):
+        td = Touchdown(t=30.0, x=0.0, y=0.0, V=300.0, gamma=-0.03, psi=0.0, sink_rate=9.0, first_contact=kind, part=part)
+        return flyrun._ended(SimpleNamespace(touchdown=td), None, None, TouchdownLimits(), 400.0)
+
+    struck = end("structure", "tail")
+    assert (struck.outcome, struck.reason) == ("failure", "structural contact: tail")
+    assert (end("main", "").outcome, end("main", "").reason) == ("landed", "")
