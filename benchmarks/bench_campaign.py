@@ -11,7 +11,9 @@ loading in each campaign). Each timed campaign runs in a fresh interpreter, as
 into a fresh folder, and its time runs from the start of flying to the last row: it
 includes starting the worker processes (or, with 1 worker, warming up this process),
 opening the rerun recording and writing the store, the MCAP logs and the recording, but
-not the report. Also reported: the time to the first row (start-up), and the machine's
+not the report. Also reported: the time to the first row (start-up), the campaign
+process's own CPU time over the wall time (with 2 workers it shares the 2 cores with
+them: storing rows, the progress bar, the rerun recording), and the machine's
 own two-process speedup, measured between the campaigns of each repeat: a fixed
 pure-Python loop timed inside one process and inside each of two at once (on a shared
 virtual machine the second core is not always a whole one, and no campaign scales
@@ -90,18 +92,19 @@ def _fly(path, out, workers):
 
     def progress(line):  # the flying starts after the line announcing it (the envelope is loaded by then)
         if line.startswith("campaign "):
-            marks["flying"] = time.perf_counter()
+            marks["flying"], marks["cpu"] = time.perf_counter(), time.process_time()
         elif line.startswith("["):
             marks.setdefault("first_row", time.perf_counter())
 
     run_campaign(path, out, workers=workers, report=False, progress=progress)
-    elapsed = time.perf_counter() - marks["flying"]
+    elapsed, client_cpu = time.perf_counter() - marks["flying"], time.process_time() - marks["cpu"]
     with Store.open(Path(out) / FILENAME) as store:
         rows = store.rows()
     jsbsim, wall = sum(r["jsbsim_s"] for r in rows), sum(r["wall_s"] for r in rows)
     print(json.dumps({"runs_per_s": len(rows) / elapsed, "elapsed_s": elapsed,
                       "first_row_s": marks["first_row"] - marks["flying"],
-                      "jsbsim_of_worker_wall": jsbsim / (workers * elapsed), "jsbsim_of_run_wall": jsbsim / wall}))
+                      "jsbsim_of_worker_wall": jsbsim / (workers * elapsed), "jsbsim_of_run_wall": jsbsim / wall,
+                      "client_cpu_s": client_cpu}))
 
 
 def main():
@@ -134,7 +137,10 @@ def main():
                 "runs_per_s_median": statistics.median(t["runs_per_s"] for t in trials),
                 "first_row_s_median": statistics.median(t["first_row_s"] for t in trials),
                 "jsbsim_fraction_of_worker_wall_median": statistics.median(t["jsbsim_of_worker_wall"] for t in trials),
-                "jsbsim_fraction_of_run_wall_median": statistics.median(t["jsbsim_of_run_wall"] for t in trials)}
+                "jsbsim_fraction_of_run_wall_median": statistics.median(t["jsbsim_of_run_wall"] for t in trials),
+                # the campaign process's own CPU (store, progress, rerun recording; with 1
+                # worker also the flying) over the wall time
+                "client_cpu_of_wall_median": statistics.median(t["client_cpu_s"] / t["elapsed_s"] for t in trials)}
     speedup = result["workers_2"]["runs_per_s_median"] / result["workers_1"]["runs_per_s_median"]
     result.update(speedup_2_vs_1=speedup, scaling_efficiency=speedup / 2,
                   machine_speedup_2_vs_1=[round(b, 3) for b in baseline],
