@@ -155,7 +155,7 @@ def controller_case(args):
     c = scn.raw["controller"]
     problem = envelope.Problem.from_scenario(scn)
     env, _path, _ = envelope.compute_or_load(problem, cache_dir(), progress=lambda m: None)
-    controller = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"])
+    controller = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], c["lead_s"])
     d = scn.domain
     ceiling = problem.spec["sixd_max_altitude_ft"] if c["source"] == "6d" else d.max_altitude_ft
     states = np.random.default_rng(0).uniform(
@@ -171,12 +171,14 @@ def controller_case(args):
             times.append(clock() - t0)
         return statistics.median(times) * 1e6
 
-    decide_us = per_call_us(lambda s: controller.decide(0.0, s, 0.1, 0.0))
+    # with the actual attitude (alpha 0.1 rad, wings level) and a calm wind, as the flight
+    # loop calls it: with [controller] lead_s > 0 a decision reads the envelope twice
+    decide_us = per_call_us(lambda s: controller.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0)))
     margin_us = per_call_us(lambda s: env.margin(s, c["source"]))
     wind_us = per_call_us(controller.worst_wind)
     return {"case": "controller", "scenario": scn.name, "source": c["source"], "decisions": args.decisions,
             "decision_us": round(decide_us, 2), "margin_query_us": round(margin_us, 2),
-            "worst_wind_us": round(wind_us, 2), "decision_target_us": 20.0, "numba_threads": nb.get_num_threads(), "statistic": "median"}
+            "worst_wind_us": round(wind_us, 2), "lead_s": controller.lead_s, "decision_target_us": 20.0, "numba_threads": nb.get_num_threads(), "statistic": "median"}
 
 
 def main():

@@ -165,7 +165,8 @@ def _controller(setup_):
     if setup_.controller is None:
         from testbed.safety import SafetyController
         c = setup_.scenario.raw["controller"]
-        setup_.controller = SafetyController(setup_.envelope, setup_.problem, c["margin"], c["hysteresis"], c["source"])
+        setup_.controller = SafetyController(setup_.envelope, setup_.problem, c["margin"], c["hysteresis"], c["source"],
+                                             c["lead_s"])
     controller = copy.copy(setup_.controller)
     controller.interventions = []
     return controller
@@ -271,7 +272,8 @@ def _loop(s, sim, record, guidance, controller, wind, worst, writer, wall0):
                 sim.set_wind(*wind(state[0]))
             nominal_alpha, nominal_bank = guidance(sample)
             if filtering:
-                alpha, bank, now_intervening, margin = decide(t, state, nominal_alpha, nominal_bank)
+                alpha, bank, now_intervening, margin = decide(t, state, nominal_alpha, nominal_bank,
+                                                              (sample.alpha, sample.bank), sample.wind)
             else:
                 alpha, bank, now_intervening = nominal_alpha, nominal_bank, False
                 margin = float(envelope.margin(state, source))

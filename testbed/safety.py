@@ -304,28 +304,49 @@ def optimal_command(envelope, problem, state6, source="decomposition"):
 class SafetyController:
     """Least-restrictive safety filter over an Envelope: passes the nominal (alpha, bank)
     while the margin is above `margin`, commands the envelope's optimal ones from when it
-    is not until it exceeds `margin + hysteresis` (dimensionless margins)."""
+    is not until it exceeds `margin + hysteresis` (dimensionless margins).
 
-    def __init__(self, envelope, problem, margin, hysteresis, source="decomposition"):
+    lead_s (s): the attitude loop's latency, compensated. A command acts only once the
+    inner loop has moved alpha and bank to it (JSBSim's RLV: about 1.2 s to swing alpha
+    across its box at its 1 rad/s^2 limit), while the point mass the envelope was computed
+    for turns at once. Given the vehicle's actual alpha, bank and wind, the controller
+    predicts the state lead_s ahead on the point mass with that attitude held (one RK4
+    step) and commands the envelope's optimal control *there*; it takes over when the
+    margin there or now is at or below the threshold. lead_s = 0, or no actual attitude
+    given, is the plain filter at the present state."""
+
+    def __init__(self, envelope, problem, margin, hysteresis, source="decomposition", lead_s=0.0):
         if not (math.isfinite(margin) and hysteresis >= 0.0 and math.isfinite(hysteresis)):
             raise ValueError(f"margin ({margin}) must be finite and hysteresis ({hysteresis}) finite and >= 0")
-        self.margin, self.hysteresis = float(margin), float(hysteresis)
+        if not (math.isfinite(lead_s) and lead_s >= 0.0):
+            raise ValueError(f"lead_s ({lead_s}) must be finite and >= 0")
+        self.margin, self.hysteresis, self.lead_s = float(margin), float(hysteresis), float(lead_s)
         self.policy = Policy(envelope, problem, source)
+        self._envelope, self._source = envelope, source
         self.interventions = []
         self.intervening = False
         self._state = np.empty(6)
 
-    def decide(self, t_s, state6, nominal_alpha_rad, nominal_bank_rad):
+    def decide(self, t_s, state6, nominal_alpha_rad, nominal_bank_rad, attitude=None, wind_fps=(0.0, 0.0)):
         """-> (alpha_cmd_rad, bank_cmd_rad, intervening, margin) at time t_s for the state
-        (h, x, y, V, gamma, psi) in ft, ft/s, rad; margin NaN off the grids."""
+        (h, x, y, V, gamma, psi) in ft, ft/s, rad; margin (the present state's) NaN off the
+        grids. attitude: the vehicle's actual (alpha, bank) in rad and wind_fps its wind
+        (W_x, W_y), for the lead (class docstring)."""
         s = self._state
         s[0], s[1], s[2], s[3], s[4], s[5] = state6
-        alpha, bank, margin = self.policy.evaluate(s)
+        if self.lead_s > 0.0 and attitude is not None:
+            margin = self._envelope.margin(s, self._source)  # the present margin alone (the Policy's, 7 us)
+            ahead = rk4_step(self.policy._pm, s, attitude[0], attitude[1], wind_fps[0], wind_fps[1], self.lead_s)
+            alpha, bank, margin_ahead = self.policy.evaluate(ahead)
+            switch = min(margin, margin_ahead) if margin_ahead == margin_ahead else margin_ahead  # NaN: not trusted
+        else:
+            alpha, bank, margin = self.policy.evaluate(s)
+            switch = margin
         if self.intervening:
-            if margin > self.margin + self.hysteresis:
+            if switch > self.margin + self.hysteresis:
                 self.intervening = False
                 self.interventions[-1] = (self.interventions[-1][0], t_s)
-        elif not margin > self.margin:  # also NaN: unknown value, not trusted
+        elif not switch > self.margin:  # also NaN: unknown value, not trusted
             self.intervening = True
             self.interventions.append((t_s, None))
         if self.intervening:

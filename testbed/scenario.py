@@ -140,6 +140,7 @@ SCHEMA = {
         "source": Key("str", "decomposition", ("decomposition", "6d"), "which envelope the controller guards: the two-time-scale decomposition or the direct 6D value function"),
         "margin": _f(0.05, 0.0, 1.0, "take over when the state's envelope margin (dimensionless) falls below this"),
         "hysteresis": _f(0.02, 0.0, 1.0, "hand back only when the margin is above margin + hysteresis"),
+        "lead_s": _f(0.6, 0.0, 5.0, "the attitude loop's latency the controller compensates: it commands the optimal control at the state predicted this far ahead with the present attitude, and takes over when the margin there or now is below its margin"),
     },
     "sim": {
         "rate_hz": _f(120.0, 30.0, 2000.0, "JSBSim integration rate"),

@@ -91,11 +91,10 @@ def pilot_rows(make):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured: 1 of 6 runs lands with sampled wind, 0 of 6 under the worst-case wind; the 200-run careless-pilot "
-    "campaign lands 18 (9.0 %, Wilson 5.8 to 13.8 %). The controller now takes over in time (quickstart: 1 of 55 "
-    "take-overs with the margin already below 0, against 32 of 59 before the slow margin was read continuously), "
-    "but its command does not hold the margin afterwards: the failures touch down over the sink limit or short of "
-    "the box (README, 'What the envelope does not yet do')"))
+    "measured with the controller's lead ([controller] lead_s = 0.6): 0 of 6 runs land with sampled wind, 0 of 6 "
+    "under the worst-case wind (1 and 0 without the lead), most over the sink limit; the 200-run careless-pilot "
+    "campaign lands 33 (16.5 %, Wilson 12.0 to 22.3 %; 18 without the lead), and the energy-aware envelope with "
+    "the controller flying from the start 143 of 200 (README, 'What the envelope does not yet do')"))
 @pytest.mark.parametrize("wind", ["sampled", "worst-case"])
 def test_pilot_inside_the_envelope_with_the_controller_lands(pilot_rows, wind):
     rows = pilot_rows[wind, True]
@@ -106,9 +105,9 @@ def test_pilot_inside_the_envelope_with_the_controller_lands(pilot_rows, wind):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured on these 6 starts: controller on lands 1 (sampled wind) and 0 (worst case), off 0 and 0, so the "
-    "worst-case comparison is a tie. At campaign scale the controller does land more: careless-pilot.toml 18 of "
-    "200 on against 0 of 200 off (careless-pilot-off.toml)"))
+    "measured on these 6 starts: controller on lands 0 (sampled wind) and 0 (worst case), off 0 and 0: a tie. At "
+    "campaign scale the controller lands more: careless-pilot.toml 33 of 200 on against 0 of 200 off "
+    "(careless-pilot-off.toml)"))
 def test_controller_off_fails_more_often(pilot_rows):
     for wind in ("sampled", "worst-case"):
         on = sum(r["landed"] for r in pilot_rows[wind, True])

@@ -399,3 +399,34 @@ def test_bad_sources_are_refused(setup):
         SafetyController(env, problem, 0.05, 0.02, source="6d")
     with pytest.raises(ValueError, match="source"):
         Policy(env, problem, source="3d")
+
+
+def test_the_lead_commands_the_optimum_ahead_and_takes_over_on_the_margin_ahead(setup):
+    """lead_s: the command is the optimum at the state the point mass reaches lead_s ahead
+    with the actual attitude held, and the controller takes over where the margin now is
+    above its threshold but the margin there is not (while the plain filter passes)."""
+    from testbed.pointmass import rk4_step
+
+    env, problem, policy = setup
+    lead, pm = 0.6, problem.point_mass()
+    rng = np.random.default_rng(11)
+    states = _states(problem, rng, 3000)
+    attitude = (0.0, math.radians(60.0))  # a hard banked push-over held by the inner loop
+    now = env.margin(states)
+    ahead = np.array([rk4_step(pm, s, *attitude, 0.0, 0.0, lead) for s in states])
+    later = np.array([policy.evaluate(a)[2] for a in ahead])
+    falling = np.flatnonzero(np.isfinite(now) & np.isfinite(later) & (now - later > 0.05))
+    assert falling.size >= 3, falling.size
+    for k in falling[:3]:
+        threshold = 0.5 * (now[k] + later[k])  # between the margin now and the margin ahead
+        plain = SafetyController(env, problem, threshold, 0.02)
+        assert plain.decide(0.0, states[k], 0.1, 0.2, attitude)[:3] == (0.1, 0.2, False)
+        led = SafetyController(env, problem, threshold, 0.02, lead_s=lead)
+        alpha, bank, intervening, margin = led.decide(0.0, states[k], 0.1, 0.2, attitude)
+        assert intervening and margin == pytest.approx(now[k], abs=1e-12)
+        assert (alpha, bank) == policy.evaluate(ahead[k])[:2]
+        # without the actual attitude there is nothing to predict with: the plain filter
+        assert SafetyController(env, problem, threshold, 0.02, lead_s=lead).decide(
+            0.0, states[k], 0.1, 0.2)[:3] == (0.1, 0.2, False)
+    with pytest.raises(ValueError, match="lead_s"):
+        SafetyController(env, problem, threshold, 0.02, lead_s=-0.1)
