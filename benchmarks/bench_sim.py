@@ -155,7 +155,8 @@ def controller_case(args):
     c = scn.raw["controller"]
     problem = envelope.Problem.from_scenario(scn)
     env, _path, _ = envelope.compute_or_load(problem, cache_dir(), progress=lambda m: None)
-    controller = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], c["lead_s"])
+    controller = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], c["lead_s"],
+                                  c["look_ahead_s"])
     d = scn.domain
     ceiling = problem.spec["sixd_max_altitude_ft"] if c["source"] == "6d" else d.max_altitude_ft
     states = np.random.default_rng(0).uniform(

@@ -166,7 +166,7 @@ def _controller(setup_):
         from testbed.safety import SafetyController
         c = setup_.scenario.raw["controller"]
         setup_.controller = SafetyController(setup_.envelope, setup_.problem, c["margin"], c["hysteresis"], c["source"],
-                                             c["lead_s"])
+                                             c["lead_s"], c["look_ahead_s"])
     controller = copy.copy(setup_.controller)
     controller.interventions = []
     return controller

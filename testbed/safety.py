@@ -301,6 +301,14 @@ def optimal_command(envelope, problem, state6, source="decomposition"):
     return alpha, bank
 
 
+LOOK_AHEAD_STEP_S = 0.5  # RK4 step of the nominal look-ahead (s)
+
+
+def _lower(a, b):
+    """min(a, b), NaN if either is NaN (an unknown margin is not trusted)."""
+    return math.nan if a != a or b != b else min(a, b)
+
+
 class SafetyController:
     """Least-restrictive safety filter over an Envelope: passes the nominal (alpha, bank)
     while the margin is above `margin`, commands the envelope's optimal ones from when it
@@ -313,14 +321,22 @@ class SafetyController:
     predicts the state lead_s ahead on the point mass with that attitude held (one RK4
     step) and commands the envelope's optimal control *there*; it takes over when the
     margin there or now is at or below the threshold. lead_s = 0, or no actual attitude
-    given, is the plain filter at the present state."""
+    given, is the plain filter at the present state.
 
-    def __init__(self, envelope, problem, margin, hysteresis, source="decomposition", lead_s=0.0):
+    look_ahead_s (s, with the lead): also take over when the margin is at or below the
+    threshold where the *nominal* command, held from the predicted state for look_ahead_s
+    (RK4 steps of at most LOOK_AHEAD_STEP_S), would take the vehicle: a pilot steering
+    towards the boundary is stopped while there is still room, instead of at the
+    threshold, where the margin falls faster than the attitude loop can answer. 0: off."""
+
+    def __init__(self, envelope, problem, margin, hysteresis, source="decomposition", lead_s=0.0, look_ahead_s=0.0):
         if not (math.isfinite(margin) and hysteresis >= 0.0 and math.isfinite(hysteresis)):
             raise ValueError(f"margin ({margin}) must be finite and hysteresis ({hysteresis}) finite and >= 0")
-        if not (math.isfinite(lead_s) and lead_s >= 0.0):
-            raise ValueError(f"lead_s ({lead_s}) must be finite and >= 0")
+        for name, value in (("lead_s", lead_s), ("look_ahead_s", look_ahead_s)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} ({value}) must be finite and >= 0")
         self.margin, self.hysteresis, self.lead_s = float(margin), float(hysteresis), float(lead_s)
+        self.look_ahead_s = float(look_ahead_s)
         self.policy = Policy(envelope, problem, source)
         self._envelope, self._source = envelope, source
         self.interventions = []
@@ -338,7 +354,9 @@ class SafetyController:
             margin = self._envelope.margin(s, self._source)  # the present margin alone (the Policy's, 7 us)
             ahead = rk4_step(self.policy._pm, s, attitude[0], attitude[1], wind_fps[0], wind_fps[1], self.lead_s)
             alpha, bank, margin_ahead = self.policy.evaluate(ahead)
-            switch = min(margin, margin_ahead) if margin_ahead == margin_ahead else margin_ahead  # NaN: not trusted
+            switch = _lower(margin, margin_ahead)
+            if self.look_ahead_s > 0.0 and switch == switch:
+                switch = _lower(switch, self._nominal_margin(ahead, nominal_alpha_rad, nominal_bank_rad, wind_fps))
         else:
             alpha, bank, margin = self.policy.evaluate(s)
             switch = margin
@@ -352,6 +370,15 @@ class SafetyController:
         if self.intervening:
             return alpha, bank, True, margin
         return nominal_alpha_rad, nominal_bank_rad, False, margin
+
+    def _nominal_margin(self, state, alpha_rad, bank_rad, wind_fps):
+        """The margin where the nominal command held for look_ahead_s from state takes the
+        point mass (NaN off the grids, below the runway among them)."""
+        steps = max(1, math.ceil(self.look_ahead_s / LOOK_AHEAD_STEP_S - 1e-9))
+        for _ in range(steps):
+            state = rk4_step(self.policy._pm, state, alpha_rad, bank_rad, wind_fps[0], wind_fps[1],
+                             self.look_ahead_s / steps)
+        return self._envelope.margin(state, self._source)
 
     def worst_wind(self, state6):
         """(W_x, W_y) ft/s inside the envelope's wind bound at h, minimising the margin."""

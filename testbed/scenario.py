@@ -141,6 +141,7 @@ SCHEMA = {
         "margin": _f(0.05, 0.0, 1.0, "take over when the state's envelope margin (dimensionless) falls below this"),
         "hysteresis": _f(0.02, 0.0, 1.0, "hand back only when the margin is above margin + hysteresis"),
         "lead_s": _f(0.6, 0.0, 5.0, "the attitude loop's latency the controller compensates: it commands the optimal control at the state predicted this far ahead with the present attitude, and takes over when the margin there or now is below its margin"),
+        "look_ahead_s": _f(0.0, 0.0, 30.0, "also take over when the margin is below the threshold where the nominal command, held this long from the lead's predicted state, would take the vehicle (0: off)"),
     },
     "sim": {
         "rate_hz": _f(120.0, 30.0, 2000.0, "JSBSim integration rate"),

@@ -430,3 +430,37 @@ def test_the_lead_commands_the_optimum_ahead_and_takes_over_on_the_margin_ahead(
             0.0, states[k], 0.1, 0.2)[:3] == (0.1, 0.2, False)
     with pytest.raises(ValueError, match="lead_s"):
         SafetyController(env, problem, threshold, 0.02, lead_s=-0.1)
+
+
+def test_the_look_ahead_takes_over_where_the_nominal_command_would_leave(setup):
+    """look_ahead_s: with the margins now and at the lead's predicted state above the
+    threshold, the controller still takes over when the nominal command held for
+    look_ahead_s would take the point mass below it; with the look-ahead off it passes."""
+    from testbed.pointmass import rk4_step
+
+    env, problem, policy = setup
+    lead, horizon, pm = 0.6, 3.0, problem.point_mass()
+    rng = np.random.default_rng(12)
+    states = _states(problem, rng, 3000)
+    attitude = nominal = (0.0, math.radians(60.0))  # the nominal: a hard banked push-over
+
+    def flown(s, seconds, steps):
+        for _ in range(steps):
+            s = rk4_step(pm, s, *nominal, 0.0, 0.0, seconds / steps)
+        return s
+
+    ahead = [flown(s, lead, 1) for s in states]
+    now, at_lead = env.margin(states), env.margin(np.array(ahead))
+    later = env.margin(np.array([flown(a, horizon, 6) for a in ahead]))
+    drop = np.minimum(now, at_lead) - later
+    cases = np.flatnonzero(np.isfinite(drop) & (drop > 0.05))
+    assert cases.size >= 3, cases.size
+    for k in cases[:3]:
+        threshold = later[k] + 0.5 * drop[k]  # above where the push-over ends, below now and the lead
+        off = SafetyController(env, problem, threshold, 0.02, lead_s=lead)
+        assert off.decide(0.0, states[k], *nominal, attitude)[2] is False
+        on = SafetyController(env, problem, threshold, 0.02, lead_s=lead, look_ahead_s=horizon)
+        alpha, bank, intervening, _margin = on.decide(0.0, states[k], *nominal, attitude)
+        assert intervening and (alpha, bank) == policy.evaluate(ahead[k])[:2]
+    with pytest.raises(ValueError, match="look_ahead_s"):
+        SafetyController(env, problem, 0.0, 0.02, lead_s=lead, look_ahead_s=-1.0)
