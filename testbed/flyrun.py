@@ -16,9 +16,10 @@ reach the ground, and checks every step near it).
 A run ends at the first ground contact or at a failure, checked at every guidance step:
 - "landed": main gear first, every touchdown limit met (TouchdownLimits.check);
 - "touchdown_violation": a gear contact with some limit missed (reason: which ones);
-- "failure": structural contact (naming the part that struck: "structural contact: tail"); stall (V below the flight domain's min speed); leaving
-  the flight domain (ceiling, x and y limits, gamma limits, max speed); the simulated-
-  time limit [sim] max_time_s;
+- "failure": structural contact (reason naming the part that struck, e.g. "structural
+  contact: tail"); stall (V below the flight domain's min speed); leaving the flight
+  domain (ceiling, x and y limits, gamma limits, max speed); the simulated-time limit
+  [sim] max_time_s;
 - "error": the simulation itself failed: a NaN or infinite state, the gear below the
   ground without contact, JSBSim stopping, an exception (reason: its type, with the
   traceback), or the wall-clock limit [sim] max_wall_s.

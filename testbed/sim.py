@@ -377,6 +377,8 @@ class RLVSim:
         return ""
 
     def _interpolate_touchdown(self, before, after, part=""):
+        """The Touchdown between the airborne sample `before` and the contact sample
+        `after`; part: the structure point that struck (_struck_part, "" for a gear)."""
         h0, h1 = before.state[0], after.state[0]
         f = 1.0 if h0 <= h1 else min(1.0, max(0.0, h0 / (h0 - h1)))
         s = before.state + f * (after.state - before.state)
@@ -385,5 +387,5 @@ class RLVSim:
         return Touchdown(t=before.t + f * (after.t - before.t), x=s[1], y=s[2], V=s[3],
                          gamma=s[4], psi=wrap_angle(before.state[5] + f * dpsi),
                          sink_rate=before.sink_rate + f * (after.sink_rate - before.sink_rate),
-                         first_contact=kind, part=part if kind == "structure" else "")
+                         first_contact=kind, part=part)
 
