@@ -8,7 +8,7 @@ import math
 import numba as nb
 import numpy as np
 
-from testbed.energy_slow import OUTSIDE, _arc, band_step, quad
+from testbed.energy_slow import OUTSIDE, _arc, band_step, quad, worst_corner
 from testbed.queries import stretch
 from testbed.winds import wind_bound
 
@@ -54,15 +54,11 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
             if (side != 0) != (mus[c] != 0.0):
                 continue
             x1, y1, p1 = _arc(x0, y0, psi0, length, side * dp)
-            worst, corner = -1e300, (0.0, 0.0)
-            for a in range(2):
-                for b in range(2):
-                    val = quad(values[k], x1 + wind[a] * tt, y1 + wind[2 + b] * tt, p1, ve, axes)
-                    if val > worst:
-                        worst, corner = val, (wind[a], wind[2 + b])
+            # the wind corners stop once one is no better than the best so far (exact)
+            worst, a, b = worst_corner(values[k], x1, y1, p1, ve, tt, wind, axes, best)
             if worst < best:
                 best = worst
-                out[0], out[1], out[2], out[3] = gammas[c], side * mus[c], corner[0], corner[1]
+                out[0], out[1], out[2], out[3] = gammas[c], side * mus[c], wind[a], wind[2 + b]
     if best == 1e300:
         return max(OUTSIDE, cons), on
     return max(best, cons), on

@@ -107,13 +107,8 @@ def descend(pm, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max):
 
 
 @nb.njit(cache=True)
-def quad(v, x, y, psi, speed, axes):
-    """values v (nx, ny, npsi, nV) at physical (x ft, y ft, psi rad, V ft/s), multilinear;
-    axes = [s_x, x_lo, dx, nx, s_y, y_lo, dy, ny, psi_lo, dpsi, npsi, V_lo, dV, nV]."""
-    i, fx = _grid_index(x, axes[0], axes[1], axes[2], int(axes[3]))
-    j, fy = _grid_index(y, axes[4], axes[5], axes[6], int(axes[7]))
-    l, fv = _grid_index(speed, 0.0, axes[11], axes[12], int(axes[13]))
-    k, k1, fp = _periodic_cell(psi, axes[8], axes[9], int(axes[10]))
+def _quad_cell(v, i, fx, j, fy, k, k1, fp, l, fv):
+    """quad's sum on a located cell: the same terms in the same order, so the same value."""
     total = 0.0
     for a in range(2):
         wa = fx if a else 1.0 - fx
@@ -130,6 +125,17 @@ def quad(v, x, y, psi, speed, axes):
 
 
 @nb.njit(cache=True)
+def quad(v, x, y, psi, speed, axes):
+    """values v (nx, ny, npsi, nV) at physical (x ft, y ft, psi rad, V ft/s), multilinear;
+    axes = [s_x, x_lo, dx, nx, s_y, y_lo, dy, ny, psi_lo, dpsi, npsi, V_lo, dV, nV]."""
+    i, fx = _grid_index(x, axes[0], axes[1], axes[2], int(axes[3]))
+    j, fy = _grid_index(y, axes[4], axes[5], axes[6], int(axes[7]))
+    l, fv = _grid_index(speed, 0.0, axes[11], axes[12], int(axes[13]))
+    k, k1, fp = _periodic_cell(psi, axes[8], axes[9], int(axes[10]))
+    return _quad_cell(v, i, fx, j, fy, k, k1, fp, l, fv)
+
+
+@nb.njit(cache=True)
 def _arc(x0, y0, p0, length, turn):
     """End (x, y, psi) of a track of `length` ft from heading p0 turning by `turn` rad."""
     p1 = p0 + turn
@@ -139,43 +145,92 @@ def _arc(x0, y0, p0, length, turn):
     return x0 + length * math.cos(p0), y0 + length * math.sin(p0), p1
 
 
+@nb.njit(cache=True)
+def worst_corner(v, x1, y1, p1, speed, t_s, wind, axes, bound):
+    """(max over the wind box's corners of quad(v, x1 + W_x t_s, y1 + W_y t_s, p1, speed),
+    its corner a, b: W_x = wind[a], W_y = wind[2 + b]). Stops at the first corner at or
+    above `bound`: the maximum is then at least bound, which is all a minimising search
+    with bound as its best so far needs to know (pass 1e300 for the exact maximum). The
+    corners share their psi and V cells, and each x or y cell is located once, when first
+    needed (the stretch's asinh is most of a lookup's cost)."""
+    l, fv = _grid_index(speed, 0.0, axes[11], axes[12], int(axes[13]))
+    k, k1, fp = _periodic_cell(p1, axes[8], axes[9], int(axes[10]))
+    i, fx = _grid_index(x1 + wind[0] * t_s, axes[0], axes[1], axes[2], int(axes[3]))
+    j0, fy0 = _grid_index(y1 + wind[2] * t_s, axes[4], axes[5], axes[6], int(axes[7]))
+    j1, fy1 = j0, fy0
+    worst, wa, wb = -1e300, 0, 0
+    for a in range(2):
+        if a:
+            i, fx = _grid_index(x1 + wind[1] * t_s, axes[0], axes[1], axes[2], int(axes[3]))
+        for b in range(2):
+            if a == 0 and b:
+                j1, fy1 = _grid_index(y1 + wind[3] * t_s, axes[4], axes[5], axes[6], int(axes[7]))
+            val = _quad_cell(v, i, fx, j1 if b else j0, fy1 if b else fy0, k, k1, fp, l, fv)
+            if val > worst:
+                worst, wa, wb = val, a, b
+                if worst >= bound:
+                    return worst, wa, wb
+    return worst, wa, wb
+
+
 @nb.njit(cache=True, parallel=True)
-def glide_band_speed(v_old, xs, ys, psis, v_nodes, axes, ok, v_end, dpsi, t_band, cot, ds, wind, constraint, out):
+def glide_band_speed(v_old, xs, ys, psis, axes, ok, v_end, dpsi, t_band, cot, ds, wind, constraint, out, prune):
     """One band of the march: out[i, j, k, l] = max(constraint, min over admissible
     (gamma, |mu|) (ok[l, c]) and turn sides of max over wind corners of v_old at the end).
     Tables per (V node l, control c): v_end ft/s, dpsi rad (|mu|'s turn), t_band s; cot
-    (per control) ft of ground per ft of descent; wind = [wx_lo, wx_hi, wy_lo, wy_hi]."""
+    (per control) ft of ground per ft of descent; wind = [wx_lo, wx_hi, wy_lo, wy_hi].
+    prune (exact, the same values): try first the pseudo-control that was best at the
+    previous psi node, stop a control's wind corners once one is no better than the best
+    so far, and stop the search once the best is at or below the constraint (the max with
+    it decides). prune False searches everything, for the benchmark's baseline. The arcs'
+    sines and cosines come from tables (per psi node, per turn) by the angle-sum rule."""
     n_x, n_y, n_p, n_v = v_old.shape
     n_c = cot.shape[0]
+    sin_p, cos_p = np.sin(psis), np.cos(psis)
+    sin_t, cos_t = np.sin(dpsi), np.cos(dpsi)
     for i in nb.prange(n_x):
+        first = np.full(n_v, -1, dtype=np.int64)  # per V node: the best (control * 3 + side + 1) last time
         for j in range(n_y):
             for k in range(n_p):
-                if constraint[i, j, k] > 0.0:
+                floor = constraint[i, j, k]
+                if floor > 0.0:
                     for l in range(n_v):
                         out[i, j, k, l] = v_old[i, j, k, l]
                     continue
+                x0, y0, s0, c0 = xs[i], ys[j], sin_p[k], cos_p[k]
                 for l in range(n_v):
-                    best = 1e300
-                    for c in range(n_c):
-                        if not ok[l, c]:
+                    best, best_at = 1e300, -1
+                    for n in range(-1, 3 * n_c):
+                        if n == -1:  # the previous node's best first
+                            if not prune or first[l] < 0:
+                                continue
+                            m = first[l]
+                        else:
+                            m = n
+                            if m == first[l] and prune:
+                                continue
+                        c, side = m // 3, m % 3 - 1
+                        turn = dpsi[l, c]
+                        if not ok[l, c] or (side != 0) != (turn != 0.0):
                             continue
                         length = cot[c] * ds
-                        for side in range(-1, 2):
-                            if side != 0 and dpsi[l, c] == 0.0:
-                                continue
-                            if side == 0 and dpsi[l, c] != 0.0:
-                                continue
-                            x1, y1, p1 = _arc(xs[i], ys[j], psis[k], length, side * dpsi[l, c])
-                            worst = -1e300
-                            for a in range(2):
-                                for b in range(2):
-                                    val = quad(v_old, x1 + wind[a] * t_band[l, c], y1 + wind[2 + b] * t_band[l, c], p1,
-                                               v_end[l, c], axes)
-                                    worst = max(worst, val)
-                            best = min(best, worst)
+                        if side == 0:
+                            x1, y1 = x0 + length * c0, y0 + length * s0
+                        else:  # the arc of turn side * dpsi: sin and cos of psi + turn by the angle sum
+                            st = side * sin_t[l, c]
+                            r = length / (side * turn)
+                            x1 = x0 + r * (s0 * cos_t[l, c] + c0 * st - s0)
+                            y1 = y0 - r * (c0 * cos_t[l, c] - s0 * st - c0)
+                        worst, _a, _b = worst_corner(v_old, x1, y1, psis[k] + side * turn, v_end[l, c], t_band[l, c],
+                                                     wind, axes, best if prune else 1e300)
+                        if worst < best:
+                            best, best_at = worst, m
+                            if prune and best <= floor:
+                                break
+                    first[l] = best_at
                     if best == 1e300:
-                        best = max(OUTSIDE, constraint[i, j, k])
-                    out[i, j, k, l] = max(best, constraint[i, j, k])
+                        best = max(OUTSIDE, floor)
+                    out[i, j, k, l] = max(best, floor)
 
 
 def controls():

@@ -797,12 +797,13 @@ def fast_maps(problem):
     return np.array([s_h, s_g, c_g])
 
 
-def slow_by_height_speed(problem, fast_vf, progress=print):
+def slow_by_height_speed(problem, fast_vf, progress=print, prune=True):
     """The energy-aware reach-avoid slow value function (testbed.energy_slow) on the grid
     (h, x, y, psi, V): the slow grid's (h, x, y, psi) and a V axis (energy_slow.speed_axis),
     marched upward from the touchdown box and speed band at h = 0 with the slow grid's h
     levels as the band tops (so that a reading between levels is exactly the march's step).
-    Positive outside, in the touchdown box's tolerances (speed terms in max_sink_fps)."""
+    Positive outside, in the touchdown box's tolerances (speed terms in max_sink_fps).
+    prune False: the exhaustive search (the same values, slower), for the benchmark."""
     from testbed import energy_slow as es
     d, t = problem.domain, problem.touchdown
     grid4 = slow_grid(problem, True)
@@ -843,8 +844,8 @@ def slow_by_height_speed(problem, fast_vf, progress=print):
                                                  lo <= 1e-6, t.max_sink_fps)
         cot = -1.0 / np.tan(gammas)
         wind = problem.wind_box(np.array([0.5 * (lo + hi)]))[0]
-        es.glide_band_speed(value, xs, ys, psis, v_nodes, axes, ok, v_end, dpsi, t_band, cot, hi - lo, wind,
-                            constraint3, out)
+        es.glide_band_speed(value, xs, ys, psis, axes, ok, v_end, dpsi, t_band, cot, hi - lo, wind, constraint3, out,
+                            prune)
         value, out = out, value
         evaluations += int(ok.sum())
         stored[hi] = value.astype(np.float32)

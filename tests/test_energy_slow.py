@@ -22,7 +22,7 @@ from energy_model_check import fly_model  # noqa: E402
 
 from conftest import COARSE_SCENARIO  # noqa: E402
 
-# the coarse test grid (about 75 s single-threaded): smaller slow grids leave it empty
+# the coarse test grid (about 25 s single-threaded): smaller slow grids leave it empty
 SMALL = COARSE_SCENARIO.replace("[envelope]\n", "[envelope]\nslow_speed_axis = true\n")
 
 
@@ -174,3 +174,47 @@ def test_the_plan_is_wings_level_in_the_bands_that_end_near_the_ground(small):
     assert np.all(plan_banks(1.0, WINGS_LEVEL_BELOW_FT - 1.0) == 0.0)
     higher = plan_banks(above[1] + 1.0, above[3])
     assert np.any(higher != 0.0)
+
+
+def test_the_pruned_band_search_is_the_exhaustive_minimax():
+    """glide_band_speed's pruning (best-first order, corners stopped at the best so far,
+    the search stopped at the constraint) changes no value: on random values and tables it
+    equals its exhaustive search exactly, and both equal a plain min over controls and
+    sides of the max over wind corners of quad at each arc's end (direct trigonometry)."""
+    from testbed.energy_slow import _arc, glide_band_speed, quad
+
+    rng = np.random.default_rng(3)
+    n_x, n_y, n_p, n_v, n_c = 7, 6, 12, 4, 9
+    axes = np.array([200.0, -40.0, 8.0, n_x, 200.0, -20.0, 8.0, n_y, -math.pi, 2 * math.pi / n_p, n_p,
+                     300.0, 20.0, n_v])
+    xs = 200.0 * np.sinh((axes[1] + axes[2] * np.arange(n_x)) / 200.0)
+    ys = 200.0 * np.sinh((axes[5] + axes[6] * np.arange(n_y)) / 200.0)
+    psis = -math.pi + axes[9] * np.arange(n_p)
+    v_old = rng.normal(0.0, 1.0, (n_x, n_y, n_p, n_v))
+    ok = rng.uniform(size=(n_v, n_c)) < 0.8
+    dpsi = np.where(np.arange(n_c) % 3 == 0, 0.0, rng.uniform(0.01, 0.4, (n_v, n_c)))
+    v_end = rng.uniform(300.0, 360.0, (n_v, n_c))
+    t_band = rng.uniform(0.5, 3.0, (n_v, n_c))
+    cot = rng.uniform(2.0, 40.0, n_c)
+    wind = np.array([-15.0, 5.0, -6.0, 9.0])
+    constraint = rng.normal(-1.5, 1.0, (n_x, n_y, n_p))
+    ds = 20.0
+    out = {}
+    for prune in (True, False):
+        out[prune] = np.empty_like(v_old)
+        glide_band_speed(v_old, xs, ys, psis, axes, ok, v_end, dpsi, t_band, cot, ds, wind, constraint, out[prune], prune)
+    assert np.array_equal(out[True], out[False])
+    for _ in range(60):
+        i, j, k, l = rng.integers(n_x), rng.integers(n_y), rng.integers(n_p), rng.integers(n_v)
+        if constraint[i, j, k] > 0.0:
+            assert out[True][i, j, k, l] == v_old[i, j, k, l]
+            continue
+        best = math.inf
+        for c in range(n_c):
+            for side in ((0,) if dpsi[l, c] == 0.0 else (-1, 1)):
+                if ok[l, c]:
+                    x1, y1, p1 = _arc(xs[i], ys[j], psis[k], cot[c] * ds, side * dpsi[l, c])
+                    best = min(best, max(quad(v_old, x1 + wind[a] * t_band[l, c], y1 + wind[2 + b] * t_band[l, c], p1,
+                                              v_end[l, c], axes) for a in (0, 1) for b in (0, 1)))
+        expected = max(best if best < math.inf else 1.0, constraint[i, j, k])
+        assert out[True][i, j, k, l] == pytest.approx(expected, abs=1e-9)
