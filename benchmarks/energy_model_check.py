@@ -30,8 +30,9 @@ def fly_model(state, args):
         k = max(i for i in range(len(levels)) if levels[i] < s[0] - 1e-9 and levels[i] >= 0.0) if s[0] > 0 else 0
         drop = s[0] - levels[k]
         gamma, bank, wx, wy = plan
-        ok, v_end, dpsi, t = energy_slow.descend(pm, s[0], drop, s[3], gamma, abs(bank), limits[0], limits[1],
-                                                 limits[2], limits[3])
+        air = energy_slow.band_air(pm, s[0], drop)
+        ok, v_end, dpsi, t = energy_slow.descend(pm, air, drop, s[3], gamma, abs(bank), limits[0], limits[1], limits[2],
+                                                 limits[3])
         if not ok:
             return None, margins
         x1, y1, p1 = energy_slow._arc(s[1], s[2], s[5], -drop / math.tan(gamma), math.copysign(dpsi, bank) if bank else 0.0)

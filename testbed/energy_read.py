@@ -8,7 +8,7 @@ import math
 import numba as nb
 import numpy as np
 
-from testbed.energy_slow import OUTSIDE, _arc, band_step, quad, worst_corner
+from testbed.energy_slow import OUTSIDE, _arc, band_air, band_step, quad, worst_corner
 from testbed.queries import stretch
 from testbed.winds import wind_bound
 
@@ -43,9 +43,9 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     drop = h - levels_ft[k]
     w = np.empty(6)
     wind = wind_bound(wind_altitude_ft, wind_bounds, max(h - 0.5 * drop, 0.0))
-    best = 1e300
+    best, air = 1e300, band_air(pm, h, drop)
     for c in range(gammas.shape[0]):
-        good, ve, dp, tt = band_step(pm, fast_vf, fmaps, h, drop, v0, gammas[c], mus[c], limits[0], limits[1],
+        good, ve, dp, tt = band_step(pm, air, fast_vf, fmaps, h, drop, v0, gammas[c], mus[c], limits[0], limits[1],
                                      limits[2], limits[3], k == zero, limits[4], w)
         if not good:
             continue

@@ -35,7 +35,7 @@ import math
 import numba as nb
 import numpy as np
 
-from testbed.pointmass import alpha_for_lift, lift_drag_gravity
+from testbed.pointmass import air_at, alpha_for_lift_in, lift_drag_in
 from testbed.queries import lookup, stretch
 from testbed.rlv_systems import _grid_index, _periodic_cell
 
@@ -66,12 +66,12 @@ def speed_axis(domain, touchdown, step_kt=SPEED_STEP_KT):
 
 
 @nb.njit(cache=True)
-def _rates(pm, h, v, sg, cg, mu, alpha_lo, alpha_hi):
-    """(ok, dV, dpsi, dt) per ft of descent holding gamma (sin sg, cos cg) banked mu."""
-    g = lift_drag_gravity(pm, h, v, 0.0)[2]
+def _rates(pm, rho, a, g, v, sg, cg, mu, alpha_lo, alpha_hi):
+    """(ok, dV, dpsi, dt) per ft of descent holding gamma (sin sg, cos cg) banked mu, in
+    air of density rho, speed of sound a and gravity g (pointmass.air_at)."""
     need = g * cg / math.cos(mu)
-    alpha = alpha_for_lift(pm, h, v, need, alpha_lo, alpha_hi)
-    lift, drag, g = lift_drag_gravity(pm, h, v, alpha)
+    alpha = alpha_for_lift_in(pm, rho, a, v, need, alpha_lo, alpha_hi)
+    lift, drag = lift_drag_in(pm, rho, a, v, alpha)
     sink = -v * sg
     if lift < 0.999 * need or sink <= 0.0:
         return False, 0.0, 0.0, 0.0
@@ -79,28 +79,44 @@ def _rates(pm, h, v, sg, cg, mu, alpha_lo, alpha_hi):
 
 
 @nb.njit(cache=True)
-def descend(pm, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max):
-    """Hold gamma banked |mu| from h_top down ds ft starting at V = v0 (ft/s):
-    (admissible, V at the bottom ft/s, heading change rad (for mu > 0), time s)."""
+def band_air(pm, h_top, ds):
+    """(2 SUBSTEPS, 3): pointmass.air_at at the heights descend evaluates from h_top down
+    ds ft (each substep's top and middle, floored at the runway), the same for every
+    airspeed and pseudo-control of a band: computed once per band."""
+    air = np.empty((2 * SUBSTEPS, 3))
+    step = ds / SUBSTEPS
+    h = h_top
+    for s in range(SUBSTEPS):
+        for half in range(2):
+            air[2 * s + half, 0], air[2 * s + half, 1], air[2 * s + half, 2] = air_at(pm, max(h - 0.5 * half * step, 0.0))
+        h -= step
+    return air
+
+
+@nb.njit(cache=True)
+def descend(pm, air, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max):
+    """Hold gamma banked |mu| down ds ft starting at V = v0 (ft/s), in the band's air
+    (band_air of its top and ds): (admissible, V at the bottom ft/s, heading change rad
+    (for mu > 0), time s)."""
     sg, cg = math.sin(gamma), math.cos(gamma)
-    v, h, dpsi, t = v0, h_top, 0.0, 0.0
+    v, dpsi, t = v0, 0.0, 0.0
     if ds <= 0.0:
         return True, v0, 0.0, 0.0
     step = ds / SUBSTEPS
-    for _ in range(SUBSTEPS):
-        ok, dv1, _p1, _t1 = _rates(pm, max(h, 0.0), v, sg, cg, mu, alpha_lo, alpha_hi)
+    for s in range(SUBSTEPS):
+        ok, dv1, _p1, _t1 = _rates(pm, air[2 * s, 0], air[2 * s, 1], air[2 * s, 2], v, sg, cg, mu, alpha_lo, alpha_hi)
         if not ok:
             return False, v, dpsi, t
         vm = v + 0.5 * step * dv1
         if vm <= 1.0:
             return False, v, dpsi, t
-        ok, dv2, dp2, dt2 = _rates(pm, max(h - 0.5 * step, 0.0), vm, sg, cg, mu, alpha_lo, alpha_hi)
+        ok, dv2, dp2, dt2 = _rates(pm, air[2 * s + 1, 0], air[2 * s + 1, 1], air[2 * s + 1, 2], vm, sg, cg, mu,
+                                   alpha_lo, alpha_hi)
         if not ok:
             return False, v, dpsi, t
         v += step * dv2
         dpsi += step * dp2
         t += step * dt2
-        h -= step
         if v < v_min - 1e-6 or v > v_max + 1e-6:
             return False, v, dpsi, t
     return True, v, dpsi, t
@@ -249,16 +265,17 @@ def _fast_inside(fast_vf, fmaps, h, v, gamma, work):
 
 
 @nb.njit(cache=True)
-def band_step(pm, fast_vf, fmaps, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max, ends_on_runway,
+def band_step(pm, air, fast_vf, fmaps, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max, ends_on_runway,
               max_sink, work):
-    """One pseudo-control (gamma, |mu|) held from h_top down ds ft from V = v0, with the
+    """One pseudo-control (gamma, |mu|) held from h_top down ds ft from V = v0 (air:
+    band_air(pm, h_top, ds)), with the
     march's admissibility (descend's, the touchdown sink in the band that ends on the
     runway, (h, V, gamma) at the band's middle in the fast basin, wings level in a band
     ending below WINGS_LEVEL_BELOW_FT): (admissible, V at the
     bottom ft/s, heading change rad, time s). work: float64 scratch of at least 6."""
     if mu != 0.0 and h_top - ds < WINGS_LEVEL_BELOW_FT - 1e-6:
         return False, v0, 0.0, 0.0
-    good, ve, dp, tt = descend(pm, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max)
+    good, ve, dp, tt = descend(pm, air, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max)
     if good and ends_on_runway and -ve * math.sin(gamma) > max_sink:
         good = False
     if good and not _fast_inside(fast_vf, fmaps, h_top - 0.5 * ds, v0, gamma, work):
@@ -273,10 +290,10 @@ def band_tables(pm, fast_vf, fmaps, h_top, ds, v_nodes, gammas, mus, alpha_lo, a
     n_v, n_c = v_nodes.shape[0], gammas.shape[0]
     ok = np.zeros((n_v, n_c), dtype=np.bool_)
     v_end, dpsi, t = np.zeros((n_v, n_c)), np.zeros((n_v, n_c)), np.zeros((n_v, n_c))
-    work = np.empty(6)
+    work, air = np.empty(6), band_air(pm, h_top, ds)
     for l in range(n_v):
         for c in range(n_c):
             ok[l, c], v_end[l, c], dpsi[l, c], t[l, c] = band_step(
-                pm, fast_vf, fmaps, h_top, ds, v_nodes[l], gammas[c], mus[c], alpha_lo, alpha_hi, v_min, v_max,
+                pm, air, fast_vf, fmaps, h_top, ds, v_nodes[l], gammas[c], mus[c], alpha_lo, alpha_hi, v_min, v_max,
                 ends_on_runway, max_sink, work)
     return ok, v_end, dpsi, t

@@ -80,14 +80,39 @@ def _air(p, h_msl):
 
 
 @nb.njit(cache=True)
+def air_at(p, h):
+    """(density slug/ft^3, speed of sound ft/s, gravity ft/s^2) at height h (ft above the
+    runway): what lift_drag_in and alpha_for_lift_in need, for callers that evaluate many
+    airspeeds or controls at one height."""
+    h_msl = h + p.runway_elevation_ft
+    rho, a = _air(p, h_msl)
+    return rho, a, gravity_fps2(h_msl)
+
+
+@nb.njit(cache=True)
+def lift_drag_in(p, rho, a, V, alpha):
+    """(L/m, D/m) in ft/s^2 in air of density rho (slug/ft^3) and speed of sound a (ft/s)
+    at airspeed V (ft/s) and angle of attack alpha (rad)."""
+    cl, cd = coefficients(alpha, V / a, p.alpha_bp_deg, p.mach_bp, p.CL, p.CD)
+    q_s_over_m = 0.5 * rho * V * V * p.S_over_m
+    return q_s_over_m * cl, q_s_over_m * cd
+
+
+@nb.njit(cache=True)
 def lift_drag_gravity(p, h, V, alpha):
     """(L/m, D/m, g), all in ft/s^2, at height h (ft above the runway), airspeed V (ft/s)
     and angle of attack alpha (rad)."""
-    h_msl = h + p.runway_elevation_ft
-    rho, a = _air(p, h_msl)
-    cl, cd = coefficients(alpha, V / a, p.alpha_bp_deg, p.mach_bp, p.CL, p.CD)
-    q_s_over_m = 0.5 * rho * V * V * p.S_over_m
-    return q_s_over_m * cl, q_s_over_m * cd, gravity_fps2(h_msl)
+    rho, a, g = air_at(p, h)
+    lift, drag = lift_drag_in(p, rho, a, V, alpha)
+    return lift, drag, g
+
+
+@nb.njit(cache=True)
+def alpha_for_lift_in(p, rho, a, V, lift_per_mass, alpha_lo, alpha_hi):
+    """alpha_for_lift in air of density rho (slug/ft^3) and speed of sound a (ft/s)."""
+    cl = lift_per_mass / (0.5 * rho * V * V * p.S_over_m)
+    alpha = alpha_for_lift_coefficient(cl, V / a, p.alpha_bp_deg, p.mach_bp, p.CL)
+    return min(max(alpha, alpha_lo), alpha_hi)
 
 
 @nb.njit(cache=True)
@@ -96,9 +121,7 @@ def alpha_for_lift(p, h, V, lift_per_mass, alpha_lo, alpha_hi):
     mass lift_per_mass (ft/s^2) at height h (ft above the runway) and airspeed V (ft/s):
     C_L inverted through the tables at this Mach number."""
     rho, a = _air(p, h + p.runway_elevation_ft)
-    cl = lift_per_mass / (0.5 * rho * V * V * p.S_over_m)
-    alpha = alpha_for_lift_coefficient(cl, V / a, p.alpha_bp_deg, p.mach_bp, p.CL)
-    return min(max(alpha, alpha_lo), alpha_hi)
+    return alpha_for_lift_in(p, rho, a, V, lift_per_mass, alpha_lo, alpha_hi)
 
 
 @nb.njit(cache=True)
