@@ -4,7 +4,7 @@ against the exhaustive one, side by side in one run, on the same fast value func
     python benchmarks/bench_energy_march.py [--scenario FILE] [--repeats N] [--json]
 
 The scenario must set [envelope] slow_speed_axis = true (default: the coarse test grid,
-scenarios/coarse-test-energy.toml, about a minute per march; quickstart-energy.toml takes
+scenarios/coarse-test-energy.toml, about a minute per march; quickstart.toml takes
 minutes). Its fast value function comes from the envelope cache ($GLIDEBACK_CACHE; the
 first run computes the envelope). Each march is timed --repeats times after a first,
 untimed one (numba compilation); medians. The two marches must give the same values:

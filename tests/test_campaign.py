@@ -520,7 +520,7 @@ def test_folders_that_cannot_take_the_campaign(setup, tmp_path):
     assert sorted(Path(tmp_path / "busy").iterdir()) == [tmp_path / "busy" / "notes.txt"]
 
 
-@pytest.mark.parametrize("name", ["quickstart", "paper", "careless-pilot", "careless-pilot-off", "gusty"])
+@pytest.mark.parametrize("name", ["quickstart", "quickstart-v-free", "paper", "careless-pilot", "careless-pilot-energy", "careless-pilot-off", "gusty"])
 def test_shipped_scenarios_load(name):
     s = scenario.load(Path(__file__).resolve().parent.parent / "scenarios" / f"{name}.toml")
     assert s.name == name and s.raw["campaign"]["runs"] >= 24
