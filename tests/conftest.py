@@ -44,3 +44,10 @@ def coarse(tmp_path_factory):
     problem = envelope.Problem.from_scenario(scn)
     env, env_path, _loaded = envelope.compute_or_load(problem, folder / "cache", progress=lambda _m: None)
     return path, scn, problem, env, env_path
+
+
+def assert_every_inside_run_landed(rows, margin):
+    """The check the project exists for: every run started inside the envelope with at
+    least `margin` and touched down within every constraint (the failures listed)."""
+    assert all(r["grp"] == "inside" and r["margin0"] >= margin for r in rows)
+    assert [r["outcome"] for r in rows] == ["landed"] * len(rows), [(r["outcome"], r["reason"]) for r in rows]

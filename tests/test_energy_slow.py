@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from energy_model_check import fly_model  # noqa: E402
 
-from conftest import COARSE_SCENARIO  # noqa: E402
+from conftest import COARSE_SCENARIO, assert_every_inside_run_landed  # noqa: E402
 
 # the coarse test grid (about 25 s single-threaded): smaller slow grids leave it empty
 SMALL = COARSE_SCENARIO.replace("[envelope]\n", "[envelope]\nslow_speed_axis = true\n")
@@ -218,3 +218,50 @@ def test_the_pruned_band_search_is_the_exhaustive_minimax():
                                               v_end[l, c], axes) for a in (0, 1) for b in (0, 1)))
         expected = max(best if best < math.inf else 1.0, constraint[i, j, k])
         assert out[True][i, j, k, l] == pytest.approx(expected, abs=1e-9)
+
+
+ENERGY_PILOT_RUNS = range(8)
+
+
+@pytest.fixture(scope="module")
+def energy_pilot_rows(small, tmp_path_factory):
+    """Rows of the same seeded inside starts (margin 0.01) flown by the careless pilot in
+    JSBSim against the energy-aware envelope, the controller on (with quickstart.toml's
+    3 s look-ahead) and off, under sampled winds inside the bound and the worst-case wind."""
+    _problem, _env, _path, file = small
+    root = tmp_path_factory.mktemp("energy-pilot")
+    out = {}
+    for wind in ("sampled", "worst-case"):
+        for on in (True, False):
+            path = root / f"pilot-{wind}-{on}.toml"
+            path.write_text(SMALL.replace("[initial]\n", '[initial]\ndistribution = "inside"\nmargin = 0.01\n')
+                            .replace("[campaign]\nruns = 4", "[campaign]\nruns = 30\nseed = 11")
+                            + f'[guidance]\nnominal = "pilot"\n[controller]\nenabled = {str(on).lower()}\n'
+                            f'look_ahead_s = 3.0\n[wind_sampling]\nmode = "{wind}"\nclip_to_bound = true\n')
+            scn = scenario.load(path)
+            env, env_file, loaded = envelope.compute_or_load(envelope.Problem.from_scenario(scn), file.parent,
+                                                             progress=lambda _m: None)
+            assert loaded and env_file == file
+            out[wind, on] = [fly_run(scn, k, None, env, env_file, log_mcap=False) for k in ENERGY_PILOT_RUNS]
+    return out
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "measured on this coarse energy-aware envelope: of these 8 starts the controller lands 5 under sampled winds "
+    "and 6 under the worst-case wind (of runs 0 to 29: 20 and 26 of 30), most misses short of the box in x; "
+    "quickstart.toml lands 16 of 24, careless-pilot-energy.toml 121 of 200 (README, 'What the envelope does not "
+    "yet do')"))
+@pytest.mark.parametrize("wind", ["sampled", "worst-case"])
+def test_pilot_inside_the_energy_aware_envelope_with_the_controller_lands(energy_pilot_rows, wind):
+    assert_every_inside_run_landed(energy_pilot_rows[wind, True], 0.01)
+
+
+def test_the_controller_on_the_energy_aware_envelope_lands_more_than_the_pilot_alone(energy_pilot_rows):
+    """The same starts, winds and pilot commands (draws depend on seed and run only): with
+    the controller most land, without it (nearly) none."""
+    for wind in ("sampled", "worst-case"):
+        on, off = energy_pilot_rows[wind, True], energy_pilot_rows[wind, False]
+        assert [r["x0_ft"] for r in on] == [r["x0_ft"] for r in off]
+        landed_on, landed_off = sum(r["landed"] for r in on), sum(r["landed"] for r in off)
+        assert landed_on >= len(on) // 2 and landed_off < landed_on, (wind, landed_on, landed_off)
+        assert any(r["interventions"] > 0 for r in on)

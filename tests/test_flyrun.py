@@ -22,6 +22,8 @@ from testbed.errors import InputError
 from testbed.flyrun import RUN_COLUMNS, envelope_slice, fly_run
 from testbed.initial import initial_state
 
+from conftest import assert_every_inside_run_landed
+
 
 def _toml(sections):
     lines = []
@@ -98,8 +100,7 @@ def pilot_rows(make):
 @pytest.mark.parametrize("wind", ["sampled", "worst-case"])
 def test_pilot_inside_the_envelope_with_the_controller_lands(pilot_rows, wind):
     rows = pilot_rows[wind, True]
-    assert all(r["grp"] == "inside" and r["margin0"] >= 0.01 for r in rows)
-    assert [r["outcome"] for r in rows] == ["landed"] * len(rows), [(r["outcome"], r["reason"]) for r in rows]
+    assert_every_inside_run_landed(rows, 0.01)
     assert any(r["interventions"] > 0 for r in rows)  # the pilot alone would not have
     assert all(r["min_margin"] > 0.0 for r in rows)   # never left the envelope
 
