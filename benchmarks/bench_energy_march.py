@@ -15,6 +15,7 @@ one JSON object as its last line.
 import argparse
 import json
 import os
+import resource
 import statistics
 import time
 
@@ -61,6 +62,7 @@ def main():
                   speedup=round(exhaustive_s / pruned_s, 2), compile_seconds=round(compile_s, 1),
                   steps=pruned.metadata["steps"],
                   point_updates_per_second=round(nodes * pruned.metadata["steps"] / pruned_s),
+                  peak_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
                   max_abs_difference=difference, numba_threads=nb.get_num_threads(),
                   cpus=os.cpu_count(), repeats=args.repeats, statistic="median")
     if not args.json:
