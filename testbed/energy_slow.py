@@ -19,7 +19,9 @@ between two levels is exactly the march's step from the level below):
   descent; the wind (a corner of the bound at the band's middle) drifts it for the band's
   time. V, psi and the time are integrated down the band (midpoint rule, SUBSTEPS).
 - admissible where the lift is available (alpha <= alpha_max), wings level in a band that
-  ends below WINGS_LEVEL_BELOW_FT (wing-tip clearance), V stays in the flight
+  ends below WINGS_LEVEL_BELOW_FT (wing-tip clearance), no steeper than
+  FINAL_MIN_GAMMA_RAD in a band that ends below FINAL_BELOW_FT (a final approach the
+  flare can follow), V stays in the flight
   domain, (h, V, gamma) at the band's middle (V at its top) is in the fast basin (the flare is still
   possible), and, in the band that ends on the runway, the touchdown sink
   -V sin(gamma) is within the limit;
@@ -50,6 +52,18 @@ SUBSTEPS = 4
 # below this height (ft) is flown wings level (JSBSim campaigns flying the plan from t = 0
 # struck a wing tip in 6 of 40 calm runs without this rule).
 WINGS_LEVEL_BELOW_FT = 20.0
+# A final approach no steeper than FINAL_MIN_GAMMA_RAD in any band that ends below
+# FINAL_BELOW_FT (ft). The march switches gamma for free at each band top, and near the
+# ground its bands last under a second, so without this rule its plan keeps a -20 to -30
+# deg descent down to a few hundred feet and then asks for -3 deg. The vehicle needs about
+# 2 s at full lift to pull up from -20 deg and loses 100 to 170 ft of height doing it, so it
+# lands short: 66 of 198 careless-pilot-energy.toml touchdowns were short of the box, 2
+# long. 10 deg is about the best-L/D glide (L/D near 6), so the final is not forced to
+# bleed speed. Measured (careless-pilot-energy.toml, 200 runs, seed 11) in the README: -10
+# deg lands 144 against 121 without the rule (-8 and -6 deg: 157 and 146, but -8 deg
+# empties the coarse test grid's envelope).
+FINAL_BELOW_FT = 400.0
+FINAL_MIN_GAMMA_RAD = math.radians(-10.0)
 OUTSIDE = 1.0  # the value where no pseudo-control can fly (outside)
 
 
@@ -271,9 +285,12 @@ def band_step(pm, air, fast_vf, fmaps, h_top, ds, v0, gamma, mu, alpha_lo, alpha
     band_air(pm, h_top, ds)), with the
     march's admissibility (descend's, the touchdown sink in the band that ends on the
     runway, (h, V, gamma) at the band's middle in the fast basin, wings level in a band
-    ending below WINGS_LEVEL_BELOW_FT): (admissible, V at the
+    ending below WINGS_LEVEL_BELOW_FT, no steeper than FINAL_MIN_GAMMA_RAD in a band
+    ending below FINAL_BELOW_FT): (admissible, V at the
     bottom ft/s, heading change rad, time s). work: float64 scratch of at least 6."""
     if mu != 0.0 and h_top - ds < WINGS_LEVEL_BELOW_FT - 1e-6:
+        return False, v0, 0.0, 0.0
+    if gamma < FINAL_MIN_GAMMA_RAD and h_top - ds < FINAL_BELOW_FT - 1e-6:
         return False, v0, 0.0, 0.0
     good, ve, dp, tt = descend(pm, air, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max)
     if good and ends_on_runway and -ve * math.sin(gamma) > max_sink:

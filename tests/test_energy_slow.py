@@ -176,6 +176,36 @@ def test_the_plan_is_wings_level_in_the_bands_that_end_near_the_ground(small):
     assert np.any(higher != 0.0)
 
 
+
+def test_the_plan_is_no_steeper_than_the_final_approach_in_the_bands_that_end_low(small):
+    """The final-approach rule (energy_slow.FINAL_MIN_GAMMA_RAD below FINAL_BELOW_FT): a
+    band that ends below FINAL_BELOW_FT plans no steeper a flight path; the bands above
+    it may (read at random states: far from the runway for their height, where steep is
+    what the plan wants)."""
+    from testbed.energy_slow import FINAL_BELOW_FT, FINAL_MIN_GAMMA_RAD
+
+    _problem, env, _path, _file = small
+    args = envelope.energy_read_args(env)
+    levels = np.array(env.slow.metadata["levels_ft"])
+    rng = np.random.default_rng(4)
+
+    def plan_gammas(h_lo, h_hi):
+        plan, gammas = np.zeros(4), []
+        for _ in range(400):
+            h = rng.uniform(h_lo, h_hi)
+            s = np.array([h, rng.uniform(-6.0, -2.0) * h, rng.uniform(-100.0, 100.0),
+                          rng.uniform(180.0, 215.0) * FPS_PER_KT, math.radians(-10.0), rng.uniform(-0.05, 0.05)])
+            value, _on = energy_read.read(s, *args, plan)
+            if value < 1.0:  # some pseudo-control can fly
+                gammas.append(plan[0])
+        return np.array(gammas)
+
+    low = plan_gammas(1.0, FINAL_BELOW_FT - 1.0)
+    assert low.size > 50 and np.all(low >= FINAL_MIN_GAMMA_RAD - 1e-12)
+    above = levels[levels > FINAL_BELOW_FT + 1e-6]
+    high = plan_gammas(above[0] + 1.0, above[3])
+    assert high.size > 50 and np.any(high < FINAL_MIN_GAMMA_RAD)
+
 def test_the_pruned_band_search_is_the_exhaustive_minimax():
     """glide_band_speed's pruning (best-first order, corners stopped at the best so far,
     the search stopped at the constraint) changes no value: on random values and tables it
@@ -220,7 +250,7 @@ def test_the_pruned_band_search_is_the_exhaustive_minimax():
         assert out[True][i, j, k, l] == pytest.approx(expected, abs=1e-9)
 
 
-ENERGY_PILOT_RUNS = range(8)
+ENERGY_PILOT_RUNS = range(12)
 
 
 @pytest.fixture(scope="module")
@@ -247,21 +277,20 @@ def energy_pilot_rows(small, tmp_path_factory):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured on this coarse energy-aware envelope: of these 8 starts the controller lands 5 under sampled winds "
-    "and 6 under the worst-case wind (of runs 0 to 29: 20 and 26 of 30), most misses short of the box in x; "
-    "quickstart.toml lands 16 of 24, careless-pilot-energy.toml 121 of 200 (README, 'What the envelope does not "
-    "yet do')"))
+    "measured on this coarse energy-aware envelope: of these 12 starts the controller lands 6 under sampled winds "
+    "and 9 under the worst-case wind (of runs 0 to 29: 21 and 25 of 30), most misses in x; quickstart.toml lands "
+    "17 of 24, careless-pilot-energy.toml 144 of 200 (README, 'What the envelope does not yet do')"))
 @pytest.mark.parametrize("wind", ["sampled", "worst-case"])
 def test_pilot_inside_the_energy_aware_envelope_with_the_controller_lands(energy_pilot_rows, wind):
     assert_every_inside_run_landed(energy_pilot_rows[wind, True], 0.01)
 
 
 def test_the_controller_on_the_energy_aware_envelope_lands_more_than_the_pilot_alone(energy_pilot_rows):
-    """The same starts, winds and pilot commands (draws depend on seed and run only): with
-    the controller most land, without it (nearly) none."""
+    """The same starts, winds and pilot commands (draws depend on seed and run only): the
+    pilot alone fails clearly more often, by at least a quarter of the runs."""
     for wind in ("sampled", "worst-case"):
         on, off = energy_pilot_rows[wind, True], energy_pilot_rows[wind, False]
         assert [r["x0_ft"] for r in on] == [r["x0_ft"] for r in off]
         landed_on, landed_off = sum(r["landed"] for r in on), sum(r["landed"] for r in off)
-        assert landed_on >= len(on) // 2 and landed_off < landed_on, (wind, landed_on, landed_off)
+        assert landed_on - landed_off >= len(on) // 4, (wind, landed_on, landed_off)
         assert any(r["interventions"] > 0 for r in on)
