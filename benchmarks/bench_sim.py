@@ -173,7 +173,8 @@ def controller_case(args):
         return statistics.median(times) * 1e6
 
     # with the actual attitude (alpha 0.1 rad, wings level) and a calm wind, as the flight
-    # loop calls it: with [controller] lead_s > 0 a decision reads the envelope twice
+    # loop calls it: with [controller] lead_s > 0 a decision reads the envelope twice, three
+    # times with look_ahead_s > 0
     decide_us = per_call_us(lambda s: controller.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0)))
     margin_us = per_call_us(lambda s: env.margin(s, c["source"]))
     wind_us = per_call_us(controller.worst_wind)

@@ -282,11 +282,10 @@ def _fast_inside(fast_vf, fmaps, h, v, gamma, work):
 def band_step(pm, air, fast_vf, fmaps, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max, ends_on_runway,
               max_sink, work):
     """One pseudo-control (gamma, |mu|) held from h_top down ds ft from V = v0 (air:
-    band_air(pm, h_top, ds)), with the
-    march's admissibility (descend's, the touchdown sink in the band that ends on the
-    runway, (h, V, gamma) at the band's middle in the fast basin, wings level in a band
-    ending below WINGS_LEVEL_BELOW_FT, no steeper than FINAL_MIN_GAMMA_RAD in a band
-    ending below FINAL_BELOW_FT): (admissible, V at the
+    band_air(pm, h_top, ds)), with the march's admissibility (descend's, the touchdown
+    sink in the band that ends on the runway, (h, V, gamma) at the band's middle in the
+    fast basin, wings level in a band ending below WINGS_LEVEL_BELOW_FT, no steeper than
+    FINAL_MIN_GAMMA_RAD in a band ending below FINAL_BELOW_FT): (admissible, V at the
     bottom ft/s, heading change rad, time s). work: float64 scratch of at least 6."""
     if mu != 0.0 and h_top - ds < WINGS_LEVEL_BELOW_FT - 1e-6:
         return False, v0, 0.0, 0.0
