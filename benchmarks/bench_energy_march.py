@@ -8,11 +8,15 @@ scenarios/coarse-test-energy.toml, about a minute per march; quickstart.toml tak
 minutes). Its fast value function comes from the envelope cache ($GLIDEBACK_CACHE; the
 first run computes the envelope). Each march is timed --repeats times after a first,
 untimed one (numba compilation); medians. The two marches must give the same values:
-the largest absolute difference is reported, and the run fails if it is not 0. Prints
-one JSON object as its last line.
+the largest absolute difference is reported, and the run fails if it is not 0. Both run
+without the terminal bands (gamma_state_below_ft = 0: the pruning is the 4-D search's);
+where the scenario sets gamma_state_below_ft, the march with them (testbed.energy_terminal,
+always pruned) is timed too, beside the pruned 4-D march: its cost. Prints one JSON
+object as its last line.
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import resource
@@ -30,7 +34,7 @@ def timed_march(problem, fast, prune, repeats):
     times, slow = [], None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        slow = envelope.slow_by_height_speed(problem, fast, progress=lambda _m: None, prune=prune)
+        slow, _terminal = envelope.slow_by_height_speed(problem, fast, progress=lambda _m: None, prune=prune)
         times.append(time.perf_counter() - t0)
     return statistics.median(times), slow
 
@@ -47,6 +51,9 @@ def main():
         raise SystemExit(f"{args.scenario}: [envelope] slow_speed_axis must be true for this benchmark")
     say = (lambda _m: None) if args.json else print
     env, _path, _loaded = envelope.compute_or_load(problem, envelope.cache_dir(), progress=say)
+    top_ft = float(problem.spec.get("gamma_state_below_ft", 0.0))
+    with_terminal = problem
+    problem = dataclasses.replace(problem, spec=dict(problem.spec, gamma_state_below_ft=0.0))
     t0 = time.perf_counter()
     envelope.slow_by_height_speed(problem, env.fast, progress=lambda _m: None, prune=True)
     envelope.slow_by_height_speed(problem, env.fast, progress=lambda _m: None, prune=False)
@@ -56,6 +63,13 @@ def main():
     say("timing the pruned march ...")
     pruned_s, pruned = timed_march(problem, env.fast, True, args.repeats)
     difference = float(np.max(np.abs(exhaustive.values.astype(np.float64) - pruned.values)))
+    terminal = {}
+    if top_ft > 0.0:
+        say(f"timing the march with gamma a state below {top_ft:g} ft ...")
+        envelope.slow_by_height_speed(with_terminal, env.fast, progress=lambda _m: None, prune=True)  # compile
+        terminal_s, _slow = timed_march(with_terminal, env.fast, True, args.repeats)
+        terminal = dict(gamma_state_below_ft=top_ft, with_terminal_seconds=round(terminal_s, 2),
+                        terminal_extra_seconds=round(terminal_s - pruned_s, 2))
     nodes = int(np.prod(pruned.values.shape[1:]))
     result = dict(case="energy-march", scenario=scn.name, grid=list(pruned.values.shape), bands=pruned.metadata["steps"],
                   exhaustive_seconds=round(exhaustive_s, 2), seconds=round(pruned_s, 2),
@@ -64,7 +78,7 @@ def main():
                   point_updates_per_second=round(nodes * pruned.metadata["steps"] / pruned_s),
                   peak_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
                   max_abs_difference=difference, numba_threads=nb.get_num_threads(),
-                  cpus=os.cpu_count(), repeats=args.repeats, statistic="median")
+                  cpus=os.cpu_count(), repeats=args.repeats, statistic="median", **terminal)
     if not args.json:
         for k, v in result.items():
             print(f"{k:28s} {v}")

@@ -9,19 +9,39 @@ import numba as nb
 import numpy as np
 
 from testbed.energy_slow import OUTSIDE, _arc, band_air, band_step, quad, worst_corner
+from testbed.energy_terminal import arc_end, quad5, speed_gamma_cell, worst_corner5
+from testbed.energy_terminal import band_air as terminal_air
+from testbed.energy_terminal import band_step as terminal_step
 from testbed.queries import stretch
 from testbed.winds import wind_bound
+
+# The plan's tie (slow-value units, the box's tolerances): given the vehicle's actual bank,
+# the plan is the pseudo-control within PLAN_TIE of the best whose bank is nearest it. The
+# best of 60 pseudo-controls flips between near-equal ones from one decision to the next,
+# +-30 and +-60 deg of bank every few tenths of a second in JSBSim traces, which the inner
+# loop cannot follow: it overshoots (47 deg of bank left at 18 ft), and the sink and wing
+# tips suffer. The margin read stays the best value. careless-pilot-energy.toml (200
+# runs, with the terminal march): 154, 172, 166 and 151 land with ties of 0, 0.005, 0.01
+# and 0.02.
+PLAN_TIE = 0.005
 
 
 @nb.njit(cache=True)
 def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits, wind_altitude_ft, wind_bounds,
-         constraint_box, out):
+         constraint_box, t_values, t_levels_ft, t_axes, out, bank_now=math.nan):
     """The slow value at state (h, x, y, V, gamma, psi): the march's own step from the
     highest stored level below h (exact between levels). values (n_h, nx, ny, npsi, nV);
     limits = [alpha_lo, alpha_hi, V_min, V_max, max_sink]; constraint_box = [x_min, x_max,
-    |y| max, x tolerance, y tolerance] (ft). out (4) receives the plan: gamma rad, signed
-    bank rad, and the worst wind corner (W_x, W_y ft/s) of the best pseudo-control. Returns
-    (value, on grid); value OUTSIDE where no pseudo-control can fly."""
+    |y| max, x tolerance, y tolerance] (ft). At or below the terminal top (t_levels_ft[-1],
+    when t_levels_ft has levels) the reading is the terminal march's step instead
+    (read_terminal: t_values (n_t, nx, ny, npsi, nV, ngamma), t_axes quad5's), and the
+    band just above it ends on the terminal value at each pseudo-control's own gamma
+    (envelope._junction_band, the march's step). out (4)
+    receives the plan: gamma rad (the target gamma in the terminal bands), signed bank rad,
+    and the worst wind corner (W_x, W_y ft/s) of the best pseudo-control; given the
+    vehicle's actual bank bank_now (rad), of the pseudo-control within PLAN_TIE of the best
+    whose bank is nearest it (_choose). Returns (value, on grid): the best value, whichever
+    plan; OUTSIDE where no pseudo-control can fly."""
     h, x0, y0, v0, psi0 = state[0], state[1], state[2], state[3], state[5]
     n = levels_ft.shape[0]
     cons = -min(min((x0 - constraint_box[0]) / constraint_box[3], (constraint_box[1] - x0) / constraint_box[3]),
@@ -31,10 +51,14 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
         xi = stretch(q, axes[base], 0.0)
         if not axes[base + 1] - 1e-9 <= xi <= axes[base + 1] + axes[base + 2] * (axes[base + 3] - 1) + 1e-9:
             on = False
+    out[0], out[1], out[2], out[3] = state[4], 0.0, 0.0, 0.0
+    if t_levels_ft.shape[0] > 1 and h <= t_levels_ft[t_levels_ft.shape[0] - 1] + 1e-9:
+        value = read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits, wind_altitude_ft,
+                              wind_bounds, out, bank_now)
+        return max(value, cons), on
     zero = 0
     while zero + 1 < n and levels_ft[zero] < -1e-6:
         zero += 1
-    out[0], out[1], out[2], out[3] = state[4], 0.0, 0.0, 0.0
     if h <= 1e-9:
         return max(quad(values[zero], x0, y0, psi0, v0, axes), cons), on
     k = zero
@@ -44,6 +68,11 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     w = np.empty(6)
     wind = wind_bound(wind_altitude_ft, wind_bounds, max(h - 0.5 * drop, 0.0))
     best, air = 1e300, band_air(pm, h, drop)
+    tie = PLAN_TIE if bank_now == bank_now else 0.0
+    cand, n_cand = np.empty((3 * gammas.shape[0], 5)), 0
+    n_t = t_levels_ft.shape[0]
+    # the band above the terminal top arrives with its held gamma: read there at that gamma
+    junction = n_t > 1 and abs(levels_ft[k] - t_levels_ft[n_t - 1]) < 1e-6
     for c in range(gammas.shape[0]):
         good, ve, dp, tt = band_step(pm, air, fast_vf, fmaps, h, drop, v0, gammas[c], mus[c], limits[0], limits[1],
                                      limits[2], limits[3], k == zero, limits[4], w)
@@ -54,24 +83,102 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
             if (side != 0) != (mus[c] != 0.0):
                 continue
             x1, y1, p1 = _arc(x0, y0, psi0, length, side * dp)
-            # the wind corners stop once one is no better than the best so far (exact)
-            worst, a, b = worst_corner(values[k], x1, y1, p1, ve, tt, wind, axes, best)
-            if worst < best:
-                best = worst
-                out[0], out[1], out[2], out[3] = gammas[c], side * mus[c], wind[a], wind[2 + b]
+            # the wind corners stop once one is no better than the best so far plus the
+            # tie (exact below it)
+            if junction:
+                l, fv, m, fg = speed_gamma_cell(ve, gammas[c], t_axes)
+                worst, a, b = worst_corner5(t_values[n_t - 1], x1, y1, p1, l, fv, m, fg, tt, wind, t_axes, best + tie)
+            else:
+                worst, a, b = worst_corner(values[k], x1, y1, p1, ve, tt, wind, axes, best + tie)
+            if worst < best + tie:
+                n_cand = _record(cand, n_cand, worst, gammas[c], side * mus[c], wind[a], wind[2 + b])
+                best = min(best, worst)
     if best == 1e300:
         return max(OUTSIDE, cons), on
+    _choose(cand, n_cand, best, tie, bank_now, out)
     return max(best, cons), on
 
 
 @nb.njit(cache=True)
+def _record(cand, n, value, gamma, bank, wx, wy):
+    """Append the candidate row (value, gamma, bank, W_x, W_y) at n; returns n + 1."""
+    cand[n, 0], cand[n, 1], cand[n, 2], cand[n, 3], cand[n, 4] = value, gamma, bank, wx, wy
+    return n + 1
+
+
+@nb.njit(cache=True)
+def _choose(cand, n_cand, best, tie, bank_now, out):
+    """The plan (out: gamma, bank, W_x, W_y) among the candidate rows (value, gamma, bank,
+    W_x, W_y): with tie 0 the first of the best value; else, of those within tie of the
+    best, the one whose bank is nearest bank_now (then the lower value)."""
+    pick = -1
+    for r in range(n_cand):
+        if cand[r, 0] > best + tie:
+            continue
+        if pick < 0:
+            pick = r
+        elif tie == 0.0:
+            if cand[r, 0] < cand[pick, 0]:
+                pick = r
+        else:
+            d_r, d_p = abs(cand[r, 2] - bank_now), abs(cand[pick, 2] - bank_now)
+            if d_r < d_p - 1e-12 or (abs(d_r - d_p) <= 1e-12 and cand[r, 0] < cand[pick, 0]):
+                pick = r
+    out[0], out[1], out[2], out[3] = cand[pick, 1], cand[pick, 2], cand[pick, 3], cand[pick, 4]
+
+
+@nb.njit(cache=True)
+def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits, wind_altitude_ft, wind_bounds, out,
+                  bank_now):
+    """The terminal value (testbed.energy_terminal) at state, h at most the terminal top:
+    the terminal march's step from the stored level below h, from the state's own gamma
+    (clamped to the gamma axis: steeper than it is OUTSIDE, the plan still the best pull-up
+    from the axis end); out and bank_now as read's. The domain constraint is the caller's."""
+    h, x0, y0, v0, psi0 = state[0], state[1], state[2], state[3], state[5]
+    g_lo, g_hi = t_axes[14], t_axes[14] + t_axes[15] * (t_axes[16] - 1)
+    gamma0 = min(max(state[4], g_lo), g_hi)
+    steep = state[4] < g_lo - 1e-9
+    if h <= 1e-9:
+        value = quad5(t_values[0], x0, y0, psi0, v0, gamma0, t_axes)
+        return max(value, OUTSIDE) if steep else value
+    k = 0
+    while k + 1 < t_levels_ft.shape[0] and t_levels_ft[k + 1] < h - 1e-9:
+        k += 1
+    drop = h - t_levels_ft[k]
+    wind = wind_bound(wind_altitude_ft, wind_bounds, max(h - 0.5 * drop, 0.0))
+    best, air = 1e300, terminal_air(pm, h, drop)
+    s0, c0 = math.sin(psi0), math.cos(psi0)
+    tie = PLAN_TIE if bank_now == bank_now else 0.0
+    cand, n_cand = np.empty((3 * gammas.shape[0], 5)), 0
+    for c in range(gammas.shape[0]):
+        good, ve, ge, dp, tt, track = terminal_step(pm, air, h, drop, v0, gamma0, gammas[c], mus[c], limits[0],
+                                                    limits[1], limits[2], limits[3], k == 0, limits[4])
+        if not good:
+            continue
+        for side in range(-1, 2):
+            if (side != 0) != (mus[c] != 0.0):
+                continue
+            x1, y1 = arc_end(x0, y0, s0, c0, track, side * dp)
+            l, fv, m, fg = speed_gamma_cell(ve, ge, t_axes)
+            worst, a, b = worst_corner5(t_values[k], x1, y1, psi0 + side * dp, l, fv, m, fg, tt, wind, t_axes,
+                                        best + tie)
+            if worst < best + tie:
+                n_cand = _record(cand, n_cand, worst, gammas[c], side * mus[c], wind[a], wind[2 + b])
+                best = min(best, worst)
+    if best == 1e300:
+        return OUTSIDE
+    _choose(cand, n_cand, best, tie, bank_now, out)
+    return max(best, OUTSIDE) if steep else best
+
+
+@nb.njit(cache=True)
 def reads(states, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits, wind_altitude_ft, wind_bounds,
-          constraint_box):
+          constraint_box, t_values, t_levels_ft, t_axes):
     """-read value for each row of states (n, 6) (positive inside); NaN off the V axis."""
     res = np.empty(states.shape[0])
     plan = np.empty(4)
     for i in range(states.shape[0]):
         value, on = read(states[i], values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits,
-                         wind_altitude_ft, wind_bounds, constraint_box, plan)
+                         wind_altitude_ft, wind_bounds, constraint_box, t_values, t_levels_ft, t_axes, plan)
         res[i] = -value if on else np.nan
     return res

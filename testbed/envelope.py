@@ -65,7 +65,7 @@ from testbed.vehicle import load_vehicle
 from testbed.winds import load_profile
 
 FORMAT_VERSION = 2
-_TESTBED_FILES = ("energy_slow.py", "envelope.py", "rlv_systems.py", "constraints.py", "pointmass.py", "aero.py", "atmosphere.py", "winds.py")
+_TESTBED_FILES = ("energy_slow.py", "energy_terminal.py", "envelope.py", "rlv_systems.py", "constraints.py", "pointmass.py", "aero.py", "atmosphere.py", "winds.py")
 
 
 def code_version():
@@ -304,10 +304,17 @@ def energy_read_args(env):
     table = meta["wind_bound_table"]
     fmaps = np.array([stretch["fast_h"][0], stretch["gamma"][0], stretch["gamma"][1]])
     values = np.ascontiguousarray(slow.values)
-    return (values, levels, es_axes(slow.grid, scales), pm, queries.lookup_args(env.fast), fmaps, gammas, mus,
+    axes = es_axes(slow.grid, scales)
+    if env.terminal is not None:  # gamma a state below its top (testbed.energy_terminal)
+        term = env.terminal
+        terminal = (np.ascontiguousarray(term.values), np.array(term.metadata["levels_ft"], dtype=np.float64),
+                    np.concatenate([axes, term.metadata["gamma_axis_rad"]]))
+    else:
+        terminal = (np.zeros((1, 2, 2, 2, 2, 2), dtype=values.dtype), np.zeros(0), np.concatenate([axes, [0.0, 1.0, 2.0]]))
+    return (values, levels, axes, pm, queries.lookup_args(env.fast), fmaps, gammas, mus,
             np.array([lim["min_alpha_rad"], alpha_hi, lim["min_speed_fps"], lim["max_speed_fps"], max_sink]),
             np.array(table["altitude_ft"], float), np.array(table["bounds"], float),
-            np.array([lim["min_x_ft"], lim["max_x_ft"], lim["max_abs_y_ft"], lim["x_tol_ft"], lim["y_tol_ft"]]))
+            np.array([lim["min_x_ft"], lim["max_x_ft"], lim["max_abs_y_ft"], lim["x_tol_ft"], lim["y_tol_ft"]])) + terminal
 
 
 def flare_limit(record):
@@ -323,8 +330,9 @@ class Envelope:
     """Value functions of the fast and slow problems (and optionally 6D) with their
     metadata; margin and membership of states (h, x, y, V, gamma, psi) in ft, ft/s, rad."""
 
-    def __init__(self, fast, slow, sixd, meta):
+    def __init__(self, fast, slow, sixd, meta, terminal=None):
         self.fast, self.slow, self.sixd, self.meta = fast, slow, sixd, dict(meta)
+        self.terminal = terminal  # energy-aware: the terminal value with gamma a state (energy_terminal)
         self._fast_sign = 1.0 if fast.metadata["set"] == "V >= 0" else -1.0
         self._slow_sign = 1.0 if slow.metadata["set"] == "V >= 0" else -1.0
         stretch = self.meta.get("stretch", {})
@@ -415,7 +423,7 @@ class Envelope:
         """Write the envelope to one .npz file, atomically (a temporary file then a rename)."""
         path = Path(path)
         arrays = {}
-        for name, vf in (("fast", self.fast), ("slow", self.slow), ("sixd", self.sixd)):
+        for name, vf in (("fast", self.fast), ("slow", self.slow), ("sixd", self.sixd), ("terminal", self.terminal)):
             if vf is None:
                 continue
             for key, array in vf._arrays().items():
@@ -476,7 +484,8 @@ def load(path):
         if complex_arrays:  # numpy would drop the imaginary part with only a warning
             raise ValueError(f"array {complex_arrays[0]} is complex ({data[complex_arrays[0]].dtype}), expected real numbers")
         sixd = _value_function(data, "sixd") if "sixd__values" in data else None
-        return Envelope(_value_function(data, "fast"), _value_function(data, "slow"), sixd, meta)
+        terminal = _value_function(data, "terminal") if "terminal__values" in data else None
+        return Envelope(_value_function(data, "fast"), _value_function(data, "slow"), sixd, meta, terminal)
     except (KeyError, ValueError, TypeError, AttributeError) as exc:
         raise InputError(f"{path}: not a valid envelope file: {exc}") from None
 
@@ -662,8 +671,9 @@ def compute(problem, progress=print):
              f"{timings['fast_s']:.2f} s wall")
 
     started = time.perf_counter()
+    terminal = None
     if reach_avoid and spec.get("slow_speed_axis", False):
-        slow = slow_by_height_speed(problem, fast, progress)
+        slow, terminal = slow_by_height_speed(problem, fast, progress)
     elif reach_avoid:
         slow = slow_by_height(problem, fast, progress)
     else:
@@ -700,7 +710,7 @@ def compute(problem, progress=print):
                               min_x_ft=d.min_x_ft, max_x_ft=d.max_x_ft, max_abs_y_ft=d.max_abs_y_ft, x_tol_ft=tx, y_tol_ft=ty)
         meta["flare"] = dict(point_mass={k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in pm._asdict().items()},
                              alpha_max_rad=d.max_alpha_rad, max_sink_fps=problem.touchdown.max_sink_fps)
-    return Envelope(fast, slow, sixd, meta)
+    return Envelope(fast, slow, sixd, meta, terminal)
 
 
 def _band_tops(h_levels_ft, fraction):
@@ -836,16 +846,34 @@ def slow_by_height_speed(problem, fast_vf, progress=print, prune=True):
     grid = reach.Grid([-float(n_pad)] + list(grid.lo[1:]), [float(len(tops))] + list(grid.hi[1:]),
                       (len(levels),) + grid.shape[1:], periodic=(3,))
     progress(f"slow problem (h, x, y, psi, V) on {grid.shape}, marched in height over {len(tops)} bands ...")
-    out = np.empty_like(value)
     lo, started, evaluations = 0.0, time.perf_counter(), 0
-    for k, hi in enumerate(tops):
+    terminal = None
+    top_ft = float(problem.spec.get("gamma_state_below_ft", 0.0))
+    if top_ft > 0.0:
+        value, terminal, n_done, evaluations = _terminal_march(problem, grid, value, xs, ys, psis, axes, constraint3, v_nodes,
+                                                               [h for h in tops if h <= top_ft + 1e-6], progress,
+                                                               started)
+        for h in tops[:n_done]:
+            stored[h] = np.min(terminal.values[terminal.metadata["levels_ft"].index(h)], axis=-1)
+        if n_done:
+            lo, tops_left = tops[n_done - 1], tops[n_done:]
+        else:
+            tops_left = tops
+    else:
+        tops_left = tops
+    out = np.empty_like(value)
+    for k, hi in enumerate(tops_left):
         ok, v_end, dpsi, t_band = es.band_tables(pm, fast_args, fmaps, hi, hi - lo, v_nodes, gammas, mus,
                                                  d.min_alpha_rad, d.max_alpha_rad, d.min_speed_fps, d.max_speed_fps,
                                                  lo <= 1e-6, t.max_sink_fps)
         cot = -1.0 / np.tan(gammas)
         wind = problem.wind_box(np.array([0.5 * (lo + hi)]))[0]
-        es.glide_band_speed(value, xs, ys, psis, axes, ok, v_end, dpsi, t_band, cot, hi - lo, wind, constraint3, out,
-                            prune)
+        if k == 0 and terminal is not None and n_done:  # the band above the terminal top
+            out = _junction_band(terminal, xs, ys, psis, axes, ok, v_end, dpsi, t_band, cot, hi - lo, wind,
+                                 constraint3, gammas, prune)
+        else:
+            es.glide_band_speed(value, xs, ys, psis, axes, ok, v_end, dpsi, t_band, cot, hi - lo, wind, constraint3,
+                                out, prune)
         value, out = out, value
         evaluations += int(ok.sum())
         stored[hi] = value.astype(np.float32)
@@ -855,10 +883,84 @@ def slow_by_height_speed(problem, fast_vf, progress=print, prune=True):
     values = np.stack([stored[float(h)] for h in levels]).astype(np.float32)
     metadata = dict(formulation="reach_avoid", set="V <= 0", scheme="semi-lagrangian", dtype="float32",
                     horizon=float(d.max_altitude_ft), requested_horizon=None, converged=True, steps=len(tops),
-                    marched_in="height (ft)", speed_axis=True, levels_ft=[float(h) for h in levels], pseudo_control_bands=evaluations,
+                    marched_in="height (ft)", speed_axis=True, gamma_state_below_ft=top_ft, levels_ft=[float(h) for h in levels], pseudo_control_bands=evaluations,
                     system=dict(name="rlv-energy-glide-bands", control_mode="min"),
                     code_version=f"{reach.__version__}+{PACKAGE_DIGEST[:12]}")
-    return reach.ValueFunction(grid, values, metadata)
+    return reach.ValueFunction(grid, values, metadata), terminal
+
+
+def _junction_band(terminal, xs, ys, psis, axes, ok, v_end, dpsi, t_band, cot, ds, wind, constraint3, gammas, prune):
+    """The 4-D band that ends on the terminal top: each pseudo-control holds its gamma down
+    the band, so it arrives with it and is valued on the terminal value at that gamma
+    (linear on the gamma axis, as testbed.energy_terminal.quad5 reads it), not at the best
+    one. One energy_slow.glide_band_speed per gamma over its own controls, then the
+    minimum over the gammas that have an admissible control at each V node (exact: the
+    admissibility does not depend on the position)."""
+    from testbed import energy_slow as es
+    top = terminal.values[-1]
+    g_lo, g_step, n_g = terminal.metadata["gamma_axis_rad"]
+    best, out = None, np.empty(top.shape[:-1])
+    for gamma in np.unique(gammas):
+        f = min(max((gamma - g_lo) / g_step, 0.0), n_g - 1.0)
+        m = min(int(f), int(n_g) - 2)
+        w = f - m
+        v_gamma = np.ascontiguousarray(top[..., m] * (1.0 - w) + top[..., m + 1] * w, dtype=np.float64)
+        ok_gamma = ok & (gammas == gamma)[None, :]
+        es.glide_band_speed(v_gamma, xs, ys, psis, axes, ok_gamma, v_end, dpsi, t_band, cot, ds, wind, constraint3, out,
+                            prune)
+        candidate = np.where(ok_gamma.any(axis=1), out, np.inf)
+        best = candidate if best is None else np.minimum(best, candidate)
+    nothing = np.maximum(es.OUTSIDE, constraint3)[..., None]
+    return np.ascontiguousarray(np.where(np.isinf(best), nothing, best))
+
+
+def _terminal_march(problem, grid5, value4, xs, ys, psis, axes, constraint3, v_nodes, tops, progress, started):
+    """The march's bands up to tops[-1] with gamma a state (testbed.energy_terminal), from
+    the 4-D terminal value value4 (x, y, psi, V) at h = 0 (grid5: the slow grid (h, x, y,
+    psi, V), whose (x, y, psi, V) axes the terminal value shares). Returns (the 4-D value at the
+    last of these tops, min over gamma: the march above switches gamma for free; the
+    terminal ValueFunction (level index, x, y, psi, V, gamma) with its levels_ft; the number
+    of bands marched; the (V, gamma, control) triples evaluated)."""
+    from testbed import energy_slow as es
+    from testbed import energy_terminal as et
+    d, t = problem.domain, problem.touchdown
+    pm = problem.point_mass()
+    g_lo, g_step, n_g = et.gamma_axis()
+    g_nodes = g_lo + g_step * np.arange(n_g)
+    axes5 = np.concatenate([axes, [g_lo, g_step, n_g]])
+    gammas, mus = es.controls()
+    # the touchdown sink -V sin(gamma) joins the target, in units of its limit (a value of
+    # -0.3: 30 % of the sink limit to spare, like the box's terms): the sink is the one the
+    # march's gamma reaches, so the plan keeps a margin on it as on the box
+    sink = -v_nodes[:, None] * np.sin(g_nodes[None, :])
+    value = np.maximum(value4[..., None], (sink - t.max_sink_fps) / t.max_sink_fps)
+    value = np.ascontiguousarray(value)
+    levels, stored = [0.0], [value.astype(np.float32)]
+    out = np.empty_like(value)
+    lo, evaluations = 0.0, 0
+    progress(f"  terminal bands below {tops[-1] if tops else 0:.0f} ft with gamma a state ({n_g} nodes) ...")
+    for hi in tops:
+        air = et.band_air(pm, hi, hi - lo)
+        tables = et.band_tables(pm, air, hi, hi - lo, v_nodes, g_nodes, gammas, mus, d.min_alpha_rad, d.max_alpha_rad,
+                                d.min_speed_fps, d.max_speed_fps, lo <= 1e-6, t.max_sink_fps)
+        wind = problem.wind_box(np.array([0.5 * (lo + hi)]))[0]
+        et.glide_band(value, xs, ys, psis, axes5, *tables, wind, constraint3, out)
+        value, out = out, value
+        evaluations += int(tables[0].sum())
+        levels.append(hi)
+        stored.append(value.astype(np.float32))
+        progress(f"  slow (gamma a state): {hi:.0f} ft, {int(tables[0].sum())} (V, gamma, control) triples, "
+                 f"{time.perf_counter() - started:.0f} s wall")
+        lo = hi
+    grid = reach.Grid([0.0] + list(grid5.lo[1:]) + [g_lo], [float(len(levels) - 1)] + list(grid5.hi[1:]) +
+                      [g_lo + g_step * (n_g - 1)], (len(levels),) + value.shape, periodic=(3,))
+    metadata = dict(formulation="reach_avoid", set="V <= 0", scheme="semi-lagrangian", dtype="float32",
+                    horizon=float(levels[-1]), requested_horizon=None, converged=True, steps=len(tops),
+                    marched_in="height (ft)", levels_ft=levels, gamma_axis_rad=[g_lo, g_step, n_g],
+                    pseudo_control_bands=evaluations, system=dict(name="rlv-terminal-glide-bands", control_mode="min"),
+                    code_version=f"{reach.__version__}+{PACKAGE_DIGEST[:12]}")
+    terminal = reach.ValueFunction(grid, np.stack(stored), metadata)
+    return np.ascontiguousarray(np.min(value, axis=-1)), terminal, len(tops), evaluations
 
 
 def es_axes(grid, scales):

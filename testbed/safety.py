@@ -64,9 +64,11 @@ from testbed.rlv_systems import FastRLV, SlowRLV, _bank_best, _fast_optimal_cont
 from testbed.stretch import to_physical
 from testbed.winds import wind_bound
 from testbed.energy_read import read as energy_read
+# GAMMA_GAIN_PER_S (1/s): how fast the controller brings gamma to the slow problem's
+# gamma*; defined with the terminal march (testbed.energy_terminal), which models this law
+from testbed.energy_terminal import GAMMA_GAIN_PER_S
 
 SOURCES = ("decomposition", "6d")
-GAMMA_GAIN_PER_S = 1.0  # how fast the controller brings gamma to the slow problem's gamma*
 # energy-aware slow value (testbed.energy_slow): its plan already keeps the touchdown
 # speed and sink (the march's target and last band), so the fast problem's command takes
 # over only where the fast margin itself nears this threshold (or the flare binds)
@@ -135,18 +137,22 @@ def _decomposition(state, fast_vf, slow_vf, fast_params, slow_params, pm, maps, 
 
 
 @nb.njit(cache=True)
-def _decomposition_speed(state, fast_vf, fast_params, pm, maps, energy, work, plan):
+def _decomposition_speed(state, fast_vf, fast_params, pm, maps, energy, work, plan, bank_now):
     """(alpha rad, bank rad, margin, fast margin, slow margin) of the combination rule for
     an energy-aware slow value (testbed.energy_slow): as _decomposition for the flare and
     fast parts; where the slow margin binds, its plan (gamma*, signed bank mu*) is flown
-    with mu* and the lift that brings gamma to gamma* at GAMMA_GAIN_PER_S. plan (4)
-    receives the slow reading's plan and worst wind corner. energy: the arguments of
-    energy_slow.read after state, up to out."""
+    with mu* and the lift that brings gamma to gamma* at GAMMA_GAIN_PER_S, its vertical
+    part at the vehicle's actual bank bank_now (rad; NaN: unknown, mu*'s): the inner loop
+    takes a second or more to roll to mu*, and a lift sized for mu* while still banked
+    steeper sinks (JSBSim traces: 40 deg of bank left at 25 ft, the touchdown sink 28
+    ft/s). plan (4) receives the slow reading's plan and worst wind corner. energy: the
+    arguments of energy_slow.read after state, up to out."""
     xf, gf, uf = work[0:3], work[3:6], work[14:16]
     xf[0], xf[1], xf[2] = stretch(state[0], maps[5], 0.0), state[3], stretch(state[4], maps[3], maps[4])
     vf, on_fast = lookup(fast_vf, xf, gf)
     vs, on_slow = energy_read(state, energy[0], energy[1], energy[2], energy[3], energy[4], energy[5], energy[6],
-                              energy[7], energy[8], energy[9], energy[10], energy[11], plan)
+                              energy[7], energy[8], energy[9], energy[10], energy[11], energy[12], energy[13],
+                              energy[14], plan, bank_now)
     m_f, m_s = -vf, -vs
     alpha_lo, alpha_hi = fast_params[4][0], fast_params[4][fast_params[4].shape[0] - 1]
     m_flare = flare_margin(state, pm, alpha_hi, energy[8][4])
@@ -165,7 +171,8 @@ def _decomposition_speed(state, fast_vf, fast_params, pm, maps, energy, work, pl
     h, v, gamma = max(state[0], 0.0), state[3], state[4]
     g = lift_drag_gravity(pm, h, v, alpha)[2]
     mu = plan[1]
-    lift = (v * GAMMA_GAIN_PER_S * (plan[0] - gamma) + g * math.cos(gamma)) / math.cos(mu)
+    tilt = min(abs(bank_now), mu_max) if bank_now == bank_now else mu
+    lift = (v * GAMMA_GAIN_PER_S * (plan[0] - gamma) + g * math.cos(gamma)) / math.cos(tilt)
     return alpha_for_lift(pm, h, v, lift, alpha_lo, alpha_hi), mu, margin, m_f, m_s
 
 
@@ -255,16 +262,17 @@ class Policy:
         else:
             self._slow_read = (False, np.zeros(1), np.zeros(1), np.zeros((4, 1)), 0.0)
 
-    def _run(self, state6):
+    def _run(self, state6, bank_now=math.nan):
         """Evaluate at state6 unless it is the state evaluated last (the work buffer then
         still holds its grid point and gradient): the flight loop asks for the worst wind
-        and the command at the same state, and a decision is the costly part."""
+        and the command at the same state, and a decision is the costly part. bank_now: the
+        vehicle's actual bank (rad), for the energy-aware plan's lift (NaN: unknown)."""
         key = (float(state6[0]), float(state6[1]), float(state6[2]), float(state6[3]), float(state6[4]),
-               float(state6[5]))
+               float(state6[5]), float(bank_now) if bank_now == bank_now else None)  # NaN != NaN
         if key != self._last_key:
             if self.source != "6d" and self._speed_axis:
                 self._last = _decomposition_speed(state6, self._fast_vf, self._fast.params, self._pm, self._maps,
-                                                  self._energy, self._work, self._plan)
+                                                  self._energy, self._work, self._plan, float(bank_now))
             elif self.source == "6d":
                 self._last = _sixd(state6, self._vf, self._pm, self._alphas, self._maps, self._consts, self._work)
             else:
@@ -273,9 +281,10 @@ class Policy:
             self._last_key = key
         return self._last
 
-    def evaluate(self, state6):
-        """(alpha rad, bank rad, margin) at one state (h, x, y, V, gamma, psi); margin NaN off the grids."""
-        return self._run(state6)[:3]
+    def evaluate(self, state6, bank_now=math.nan):
+        """(alpha rad, bank rad, margin) at one state (h, x, y, V, gamma, psi); margin NaN
+        off the grids. bank_now: the vehicle's actual bank (rad), if known (_decomposition_speed)."""
+        return self._run(state6, bank_now)[:3]
 
     def parts(self, state6):
         """Decomposition only: (alpha, bank, margin, fast margin, slow margin)."""
@@ -353,7 +362,7 @@ class SafetyController:
         if self.lead_s > 0.0 and attitude is not None:
             margin = self._envelope.margin(s, self._source)  # the present margin alone (the Policy's, 7 us)
             ahead = rk4_step(self.policy._pm, s, attitude[0], attitude[1], wind_fps[0], wind_fps[1], self.lead_s)
-            alpha, bank, margin_ahead = self.policy.evaluate(ahead)
+            alpha, bank, margin_ahead = self.policy.evaluate(ahead, attitude[1])
             switch = _lower(margin, margin_ahead)
             if self.look_ahead_s > 0.0 and switch == switch:
                 switch = _lower(switch, self._nominal_margin(ahead, nominal_alpha_rad, nominal_bank_rad, wind_fps))

@@ -93,6 +93,7 @@ SCHEMA = {
         "flare_hold_s": _f(8.0, 0.0, 120.0, "reach-avoid slow problem: besides quasi-steady glides, a descending (V, gamma) of the fast safe set is a pseudo-control where it reaches the ground within this time (a flare is held for seconds, not for the slow time scale)"),
         "flare_min_sink_fps": _f(8.0, 0.0, 100.0, "reach-avoid slow problem: the flare pseudo-controls sink at least this fast (a floating flare at gamma near 0 is left out: conservative, and it keeps the slow march's numerical dissipation, which grows with the fastest ground speed per foot of descent, in check)"),
         "slow_speed_axis": Key("bool", False, (), "reach-avoid slow problem: carry the airspeed V as a state of the slow problem (testbed.energy_slow: (x, y, psi, V) marched in height, flight-path and bank pseudo-controls, the drag evolving V), so that the slow value accounts for the energy the distance to go can dissipate; false: V is a free pseudo-control (the quasi-steady glides and flare pairs)"),
+        "gamma_state_below_ft": _f(0.0, 0.0, 2000.0, "energy-aware slow problem (slow_speed_axis): below this height the flight-path angle is a state of the march too (testbed.energy_terminal: (x, y, psi, V, gamma), target gamma flown by the controller's law), so the plan pulls up in the time the vehicle needs instead of switching gamma for free at each band top; 0 = off"),
         "band_fraction": _f(0.4, 0.01, 1.0, "reach-avoid slow problem: the height march's bands are at most this fraction of the height (and at least 20 ft); each band holds its control and costs one interpolation"),
         "scheme": Key("str", "weno5", ("first_order", "eno2", "eno3", "weno5"), "upwind scheme of the fast and slow problems"),
         "sixd_scheme": Key("str", "first_order", ("first_order", "eno2", "eno3", "weno5"), "upwind scheme of the 6D check"),
@@ -355,6 +356,11 @@ def load(path):
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise InputError(f"{path}: [guidance] rate_hz = {v['guidance']['rate_hz']:g}: expected a divisor of "
                          f"[sim] rate_hz = {v['sim']['rate_hz']:g}")
+    e = v["envelope"]
+    if e["gamma_state_below_ft"] > 0.0 and not (e["slow_speed_axis"] and e["formulation"] == "reach-avoid"):
+        raise InputError(f"{path}: [envelope] gamma_state_below_ft = {e['gamma_state_below_ft']:g}: the terminal "
+                         "march extends the energy-aware slow problem; expected slow_speed_axis = true and "
+                         "formulation 'reach-avoid', or gamma_state_below_ft = 0")
     d, t, c = v["flight_domain"], v["touchdown"], v["cones"]
     if not (d["min_speed_kt"] <= t["min_speed_kt"] and t["max_speed_kt"] <= d["max_speed_kt"]):
         raise InputError(f"{path}: [touchdown] speeds {t['min_speed_kt']:g}..{t['max_speed_kt']:g} kt must lie "

@@ -23,7 +23,7 @@ from energy_model_check import fly_model  # noqa: E402
 from conftest import COARSE_SCENARIO, assert_every_inside_run_landed  # noqa: E402
 
 # the coarse test grid (about 25 s single-threaded): smaller slow grids leave it empty
-SMALL = COARSE_SCENARIO.replace("[envelope]\n", "[envelope]\nslow_speed_axis = true\n")
+SMALL = COARSE_SCENARIO.replace("[envelope]\n", "[envelope]\nslow_speed_axis = true\ngamma_state_below_ft = 160.0\n")
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +66,9 @@ def test_the_value_lands_in_its_own_model_from_inside(small):
     rng = np.random.default_rng(5)
     starts = rng.uniform([800.0, -10000.0, -300.0, 190 * FPS_PER_KT, math.radians(-12.0), -0.09],
                          [1800.0, -4000.0, 300.0, 230 * FPS_PER_KT, math.radians(-6.0), 0.09], (3000, 6))
-    inside = starts[env.margin(starts) > 0.02][:15]
+    # the coarse grid's envelope is shallow here (margins up to about 0.02: the touchdown
+    # sink's margin is part of the target): closer to its boundary is the harder check
+    inside = starts[env.margin(starts) > 0.005][:15]
     assert len(inside) >= 5, len(inside)
     for s in inside:
         td, _margins = fly_model(s, args)
@@ -85,7 +87,7 @@ def test_the_pictures_projection_agrees_with_the_controllers_reading(small):
     args = envelope.energy_read_args(env)
     rng = np.random.default_rng(4)
     states = np.zeros((2000, 6))
-    states[:, 0] = rng.uniform(0.0, 2500.0, len(states))
+    states[:, 0] = rng.uniform(0.0, 1500.0, len(states))  # the coarse envelope ends near 1,500 ft
     states[:, 1] = rng.uniform(-12000.0, 3000.0, len(states))
     states[:, 2] = rng.uniform(-5000.0, 5000.0, len(states))
     states[:, 5] = rng.uniform(-math.pi, math.pi, len(states))
@@ -139,14 +141,14 @@ def test_jsbsim_flies_the_energy_aware_envelope_with_the_controller(small, tmp_p
     it starts inside with the margin, and the margin is read (finite) all the way down."""
     _problem, _env, _path, file = small
     path = tmp_path / "fly.toml"
-    path.write_text(SMALL.replace("[initial]\n", '[initial]\ndistribution = "inside"\nmargin = 0.05\n')
+    path.write_text(SMALL.replace("[initial]\n", '[initial]\ndistribution = "inside"\nmargin = 0.01\n')
                     + '[guidance]\nnominal = "pilot"\n[controller]\nenabled = true\n')
     scn = scenario.load(path)
     env, env_file, loaded = envelope.compute_or_load(envelope.Problem.from_scenario(scn), file.parent,
                                                      progress=lambda _m: None)
     assert loaded and env_file == file
     row = fly_run(scn, 0, None, env, env_file, log_mcap=False)
-    assert row["grp"] == "inside" and row["margin0"] >= 0.05
+    assert row["grp"] == "inside" and row["margin0"] >= 0.01
     assert np.isfinite(row["min_margin"]) and row["sim_s"] > 10.0
 
 
@@ -277,9 +279,10 @@ def energy_pilot_rows(small, tmp_path_factory):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured on this coarse energy-aware envelope: of these 12 starts the controller lands 6 under sampled winds "
-    "and 9 under the worst-case wind (of runs 0 to 29: 21 and 25 of 30), most misses in x; quickstart.toml lands "
-    "17 of 24, careless-pilot-energy.toml 144 of 200 (README, 'What the envelope does not yet do')"))
+    "measured on this coarse energy-aware envelope (terminal march below 160 ft): of these 12 starts the controller "
+    "lands 9 under sampled winds and 6 under the worst-case wind (of runs 0 to 29: 22 and 18 of 30), the misses in x "
+    "and the sink rate; quickstart.toml lands 17 of 24, careless-pilot-energy.toml 176 of 200 and 166 under the "
+    "worst-case wind (README, 'What the envelope does not yet do')"))
 @pytest.mark.parametrize("wind", ["sampled", "worst-case"])
 def test_pilot_inside_the_energy_aware_envelope_with_the_controller_lands(energy_pilot_rows, wind):
     assert_every_inside_run_landed(energy_pilot_rows[wind, True], 0.01)
@@ -294,3 +297,79 @@ def test_the_controller_on_the_energy_aware_envelope_lands_more_than_the_pilot_a
         landed_on, landed_off = sum(r["landed"] for r in on), sum(r["landed"] for r in off)
         assert landed_on - landed_off >= len(on) // 4, (wind, landed_on, landed_off)
         assert any(r["interventions"] > 0 for r in on)
+
+
+def _four_d_args(args):
+    """energy_read arguments with the terminal part left out: the 4-D march's reading."""
+    empty = (np.zeros((1, 2, 2, 2, 2, 2), dtype=args[0].dtype), np.zeros(0), np.concatenate([args[2], [0.0, 1.0, 2.0]]))
+    return args[:12] + empty
+
+
+def test_the_terminal_value_is_stored_below_its_top_and_the_march_above_takes_the_best_gamma(small):
+    problem, env, _path, _file = small
+    term = env.terminal
+    top = problem.spec["gamma_state_below_ft"]
+    levels = term.metadata["levels_ft"]
+    assert levels[0] == 0.0 and top - 50.0 < levels[-1] <= top and term.values.shape[-1] == term.metadata["gamma_axis_rad"][2]
+    slow_levels = env.slow.metadata["levels_ft"]
+    for k, h in enumerate(levels[1:], start=1):
+        np.testing.assert_array_equal(env.slow.values[slow_levels.index(h)], term.values[k].min(axis=-1))
+
+
+def test_the_terminal_reading_knows_the_vehicle_cannot_float_to_the_box(small):
+    """The JSBSim state that motivated testbed.energy_terminal (careless-pilot-energy.toml
+    run 182): 1.4 ft up, 144 ft short, gamma -3.4 deg, 185 kt, on the centreline. The 4-D
+    reading flies its last band at -1 deg, 80 ft of ground, and calls it inside; from the
+    state's own gamma the vehicle covers about 24 ft, and the terminal reading calls it
+    outside. At -1 deg itself both agree it reaches the box."""
+    _problem, env, _path, _file = small
+    args, plan = envelope.energy_read_args(env), np.zeros(4)
+    short = _state(1.4, -144.0, 185.0, -3.4)
+    assert energy_read.read(short, *_four_d_args(args), plan)[0] < 0.0
+    assert energy_read.read(short, *args, plan)[0] > 0.0
+    floating = _state(1.4, -144.0, 185.0, -1.0)
+    assert energy_read.read(floating, *args, plan)[0] < 0.0
+
+
+def test_the_plan_nearest_the_actual_bank_keeps_the_margin_and_stays_within_the_tie(small):
+    """energy_read.PLAN_TIE: given the actual bank, the plan is the pseudo-control within
+    the tie of the best whose bank is nearest it; the value read (the margin) is the
+    best's either way. Checked at random low states against the plan read without a bank:
+    the same value, a bank no further from the actual one, and a different plan somewhere."""
+    _problem, env, _path, _file = small
+    args = envelope.energy_read_args(env)
+    rng = np.random.default_rng(12)
+    plain, near, changed = np.zeros(4), np.zeros(4), 0
+    for _ in range(400):
+        h = rng.uniform(25.0, 1500.0)
+        s = np.array([h, rng.uniform(-8.0, -3.0) * h, rng.uniform(-300.0, 300.0), rng.uniform(180.0, 215.0) * FPS_PER_KT,
+                      math.radians(rng.uniform(-8.0, -2.0)), rng.uniform(-0.3, 0.3)])
+        bank = math.radians(rng.choice([-60.0, -30.0, 0.0, 30.0, 60.0]))
+        v_plain, _on = energy_read.read(s, *args, plain)
+        v_near, _on = energy_read.read(s, *args, near, bank)
+        assert v_near == v_plain
+        assert abs(near[1] - bank) <= abs(plain[1] - bank) + 1e-12
+        changed += near[1] != plain[1]
+    assert changed > 0
+
+
+def test_the_plans_lift_is_sized_for_the_actual_bank(small):
+    """The energy-aware command's vertical lift at the vehicle's actual bank
+    (safety._decomposition_speed's bank_now): banked 40 deg while the plan is wings level
+    (below 20 ft), the command asks for more alpha than at the plan's bank, as the lift
+    divided by cos(40 deg) needs, or the box's maximum."""
+    from testbed.pointmass import alpha_for_lift, lift_drag_gravity
+    from testbed.safety import GAMMA_GAIN_PER_S, Policy
+
+    problem, env, _path, _file = small
+    policy = Policy(env, problem)
+    d, pm = problem.domain, problem.point_mass()
+    s = _state(12.0, -600.0, 190.0, -3.0)
+    alpha_plain, bank_plain, _m = policy.evaluate(s)
+    gamma_star = policy._plan[0]
+    alpha_banked, bank_banked, _m = policy.evaluate(s, math.radians(40.0))
+    assert bank_plain == bank_banked == 0.0
+    g = lift_drag_gravity(pm, s[0], s[3], 0.0)[2]
+    want = (s[3] * GAMMA_GAIN_PER_S * (gamma_star - s[4]) + g * math.cos(s[4])) / math.cos(math.radians(40.0))
+    assert alpha_banked == pytest.approx(alpha_for_lift(pm, s[0], s[3], want, d.min_alpha_rad, d.max_alpha_rad))
+    assert alpha_banked > alpha_plain or alpha_banked == d.max_alpha_rad

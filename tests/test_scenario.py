@@ -52,6 +52,7 @@ def test_units_are_converted_once(tmp_path):
     ("[vehicle]\nfolder = 'no/such/folder'\n", r"\[vehicle\] folder: no rlv\.xml in 'no/such/folder'"),
     ("name = \n", r"s\.toml: not valid TOML"),
     ("speed = 3\n", r"s\.toml: speed: unknown key"),
+    ("[envelope]\ngamma_state_below_ft = 160.0\n", r"\[envelope\] gamma_state_below_ft = 160: .*slow_speed_axis = true"),
 ])
 def test_bad_scenarios_are_refused_with_the_file_key_and_expectation(tmp_path, text, match):
     with pytest.raises(InputError, match=match):

@@ -1,0 +1,281 @@
+"""The terminal part of the energy-aware march: gamma a state below a set height.
+
+Why: the energy-aware march (testbed.energy_slow) holds a flight-path angle over each
+height band and switches it for free at every band top. Near the ground its bands are 20
+ft deep and last well under a second, so its plan can end a -10 deg glide at 20 ft and ask
+for -3 deg over the last band, which the vehicle cannot follow: it needs about 2 s to pull
+up, and the x-short touchdowns follow (careless-pilot-energy.toml: 51 of 56 misses were
+touchdowns, 44 of them outside the box in x, mostly short; a reading at h = 1.4 ft, gamma =
+-3.4 deg, 144 ft short still said inside, as -1 deg over the last 1.4 ft would float
+to the box). Below `top_ft` (scenario key gamma_state_below_ft) gamma is therefore a state
+of the march, (x, y, psi, V, gamma), and a pseudo-control is a *target* flight-path angle
+gamma_c and a bank |mu| held over the band, flown as the safety controller flies the plan
+(testbed.safety): the lift that brings gamma to gamma_c at GAMMA_GAIN_PER_S,
+L cos(mu) = V k (gamma_c - gamma) + g cos(gamma), clipped to what alpha in its box gives.
+So gamma, V, psi, the time and the ground track are integrated down the band together
+(midpoint rule in height, SUBSTEPS), and the touchdown sink is the one gamma reaches.
+
+The target at h = 0 adds the touchdown sink -V sin(gamma) to energy_slow's, in units of
+its limit (as the box's terms are in theirs), so the plan keeps a margin on the sink it
+actually reaches (with the sink only a hard limit, the first terminal march flew to 20
+ft/s and JSBSim's attitude lag took 53 of 200 careless-pilot-energy.toml touchdowns over
+it). The rest is energy_slow's: the same box and speed targets, wind corners, constraint, wings level below
+WINGS_LEVEL_BELOW_FT and targets no steeper than FINAL_MIN_GAMMA_RAD. The fast basin is not
+a condition here: the terminal march models the flare itself (the fast margin still
+enters the envelope's margin). The 4-D band just above the top reads the terminal value
+at its own held gamma (the 4-D model arrives with it); the 4-D value stored at the top is
+the best gamma's (min over the gamma nodes), for the pictures. Above that band the 4-D
+march switches gamma for free as before.
+Gamma axis: GAMMA_LO_DEG to GAMMA_HI_DEG (uniform); a reading steeper than the axis is
+outside (it cannot pull up in time, by the march's own standard), shallower is read at
+the axis end.
+"""
+
+import math
+
+import numba as nb
+import numpy as np
+
+from testbed.energy_slow import FINAL_BELOW_FT, FINAL_MIN_GAMMA_RAD, OUTSIDE, WINGS_LEVEL_BELOW_FT
+from testbed.pointmass import air_at, alpha_for_lift_in, lift_drag_in
+from testbed.rlv_systems import _grid_index, _periodic_cell
+
+GAMMA_GAIN_PER_S = 1.0  # k of the controller's flight-path law (testbed.safety flies the same)
+SUBSTEPS = 8  # midpoint steps per band: gamma moves at up to k (gamma_c - gamma) per second
+GAMMA_LO_DEG, GAMMA_HI_DEG, GAMMA_STEP_DEG = -11.5, -1.0, 1.5  # the gamma axis (deg), -10 and -1 on nodes
+
+
+def gamma_axis():
+    """(lo rad, step rad, n) of the terminal march's gamma axis."""
+    n = int(round((GAMMA_HI_DEG - GAMMA_LO_DEG) / GAMMA_STEP_DEG)) + 1
+    return math.radians(GAMMA_LO_DEG), math.radians(GAMMA_STEP_DEG), n
+
+
+@nb.njit(cache=True)
+def _rates(pm, rho, a, g, v, gamma, gamma_c, mu, alpha_lo, alpha_hi):
+    """(ok, dV, dgamma, dpsi, dt, dtrack) per ft of descent flying the controller's law
+    toward gamma_c banked mu in air (rho, a, g); ok False where the vehicle is not
+    descending."""
+    cg = math.cos(gamma)
+    want = (v * GAMMA_GAIN_PER_S * (gamma_c - gamma) + g * cg) / math.cos(mu)
+    alpha = alpha_for_lift_in(pm, rho, a, v, want, alpha_lo, alpha_hi)
+    lift, drag = lift_drag_in(pm, rho, a, v, alpha)
+    sink = -v * math.sin(gamma)
+    if sink <= 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0
+    return (True, (-drag - g * math.sin(gamma)) / sink, (lift * math.cos(mu) - g * cg) / v / sink,
+            lift * math.sin(mu) / (v * cg) / sink, 1.0 / sink, v * cg / sink)
+
+
+@nb.njit(cache=True)
+def band_air(pm, h_top, ds):
+    """(3,): pointmass.air_at at the middle of the band from h_top down ds ft (floored at
+    the runway)."""
+    air = np.empty(3)
+    air[0], air[1], air[2] = air_at(pm, max(h_top - 0.5 * ds, 0.0))
+    return air
+
+
+@nb.njit(cache=True)
+def descend(pm, air, ds, v0, gamma0, gamma_c, mu, alpha_lo, alpha_hi, v_min, v_max):
+    """Fly toward gamma_c banked |mu| down ds ft from (V0 ft/s, gamma0 rad) in the air at
+    the band's middle (air: pointmass.air_at there; a terminal band is at most a few tens
+    of feet deep), SUBSTEPS midpoint steps in height: (admissible, V ft/s and gamma rad at
+    the bottom, heading change rad (for mu > 0), time s, ground track ft)."""
+    rho, a, g = air[0], air[1], air[2]
+    v, gamma, dpsi, t, track = v0, gamma0, 0.0, 0.0, 0.0
+    if ds <= 0.0:
+        return True, v, gamma, 0.0, 0.0, 0.0
+    step = ds / SUBSTEPS
+    for s in range(SUBSTEPS):
+        ok, dv1, dg1, _p, _t, _x = _rates(pm, rho, a, g, v, gamma, gamma_c, mu, alpha_lo, alpha_hi)
+        if not ok:
+            return False, v, gamma, dpsi, t, track
+        vm, gm = v + 0.5 * step * dv1, gamma + 0.5 * step * dg1
+        if vm <= 1.0 or gm >= 0.0:
+            return False, v, gamma, dpsi, t, track
+        ok, dv2, dg2, dp2, dt2, dx2 = _rates(pm, rho, a, g, vm, gm, gamma_c, mu, alpha_lo, alpha_hi)
+        if not ok:
+            return False, v, gamma, dpsi, t, track
+        v += step * dv2
+        gamma += step * dg2
+        dpsi += step * dp2
+        t += step * dt2
+        track += step * dx2
+        if v < v_min - 1e-6 or v > v_max + 1e-6 or gamma >= 0.0:
+            return False, v, gamma, dpsi, t, track
+    return True, v, gamma, dpsi, t, track
+
+
+@nb.njit(cache=True)
+def band_step(pm, air, h_top, ds, v0, gamma0, gamma_c, mu, alpha_lo, alpha_hi, v_min, v_max, ends_on_runway,
+              max_sink):
+    """One pseudo-control (target gamma_c, |mu|) from (V0, gamma0) at h_top down ds ft (air:
+    band_air(pm, h_top, ds)) with the terminal march's admissibility (module docstring):
+    (admissible, V, gamma at the bottom, heading change rad, time s, ground track ft)."""
+    if mu != 0.0 and h_top - ds < WINGS_LEVEL_BELOW_FT - 1e-6:
+        return False, v0, gamma0, 0.0, 0.0, 0.0
+    if gamma_c < FINAL_MIN_GAMMA_RAD and h_top - ds < FINAL_BELOW_FT - 1e-6:
+        return False, v0, gamma0, 0.0, 0.0, 0.0
+    good, ve, ge, dp, tt, track = descend(pm, air, ds, v0, gamma0, gamma_c, mu, alpha_lo, alpha_hi, v_min, v_max)
+    if good and ends_on_runway and -ve * math.sin(ge) > max_sink:
+        good = False
+    return good, ve, ge, dp, tt, track
+
+
+@nb.njit(cache=True)
+def band_tables(pm, air, h_top, ds, v_nodes, g_nodes, gammas, mus, alpha_lo, alpha_hi, v_min, v_max, ends_on_runway,
+                max_sink):
+    """(ok, v_end, g_end, dpsi, t, track) per (V node, gamma node, control) for the band
+    from h_top down ds ft (air: band_air(pm, h_top, ds))."""
+    n_v, n_g, n_c = v_nodes.shape[0], g_nodes.shape[0], gammas.shape[0]
+    ok = np.zeros((n_v, n_g, n_c), dtype=np.bool_)
+    v_end, g_end = np.zeros((n_v, n_g, n_c)), np.zeros((n_v, n_g, n_c))
+    dpsi, t, track = np.zeros((n_v, n_g, n_c)), np.zeros((n_v, n_g, n_c)), np.zeros((n_v, n_g, n_c))
+    for l in range(n_v):
+        for m in range(n_g):
+            for c in range(n_c):
+                ok[l, m, c], v_end[l, m, c], g_end[l, m, c], dpsi[l, m, c], t[l, m, c], track[l, m, c] = band_step(
+                    pm, air, h_top, ds, v_nodes[l], g_nodes[m], gammas[c], mus[c], alpha_lo, alpha_hi, v_min, v_max,
+                    ends_on_runway, max_sink)
+    return ok, v_end, g_end, dpsi, t, track
+
+
+@nb.njit(cache=True)
+def _speed_gamma(v, i, j, k, l, fv, m, fg):
+    """Bilinear in (V, gamma) of v at the (x, y, psi) node (i, j, k): four neighbours in
+    memory (gamma is the last axis)."""
+    a = v[i, j, k, l, m] * (1.0 - fg) + v[i, j, k, l, m + 1] * fg
+    b = v[i, j, k, l + 1, m] * (1.0 - fg) + v[i, j, k, l + 1, m + 1] * fg
+    return a * (1.0 - fv) + b * fv
+
+
+@nb.njit(cache=True)
+def _quad5_cell(v, i, fx, j, fy, k, k1, fp, l, fv, m, fg):
+    """Multilinear value of v (nx, ny, npsi, nV, ngamma) on a located cell."""
+    total = 0.0
+    for a in range(2):
+        wa = fx if a else 1.0 - fx
+        if wa == 0.0:
+            continue
+        for b in range(2):
+            wb = wa * (fy if b else 1.0 - fy)
+            if wb == 0.0:
+                continue
+            p0 = _speed_gamma(v, i + a, j + b, k, l, fv, m, fg)
+            p1 = _speed_gamma(v, i + a, j + b, k1, l, fv, m, fg)
+            total += wb * (p0 * (1.0 - fp) + p1 * fp)
+    return total
+
+
+@nb.njit(cache=True)
+def speed_gamma_cell(speed, gamma, axes):
+    """(l, fv, m, fg): the V and gamma cells of (speed ft/s, gamma rad) on axes (quad5's)."""
+    l, fv = _grid_index(speed, 0.0, axes[11], axes[12], int(axes[13]))
+    m, fg = _grid_index(gamma, 0.0, axes[14], axes[15], int(axes[16]))
+    return l, fv, m, fg
+
+
+@nb.njit(cache=True)
+def quad5(v, x, y, psi, speed, gamma, axes):
+    """values v (nx, ny, npsi, nV, ngamma) at physical (x ft, y ft, psi rad, V ft/s, gamma
+    rad), multilinear; axes = energy_slow.quad's 14 entries then [gamma_lo, dgamma, ngamma]."""
+    i, fx = _grid_index(x, axes[0], axes[1], axes[2], int(axes[3]))
+    j, fy = _grid_index(y, axes[4], axes[5], axes[6], int(axes[7]))
+    l, fv, m, fg = speed_gamma_cell(speed, gamma, axes)
+    k, k1, fp = _periodic_cell(psi, axes[8], axes[9], int(axes[10]))
+    return _quad5_cell(v, i, fx, j, fy, k, k1, fp, l, fv, m, fg)
+
+
+@nb.njit(cache=True)
+def worst_corner5(v, x1, y1, p1, l, fv, m, fg, t_s, wind, axes, bound):
+    """energy_slow.worst_corner on the 5-D value, its V and gamma cell (l, fv, m, fg)
+    located by the caller (speed_gamma_cell): (max over the wind box's corners of the value
+    at (x1 + W_x t_s, y1 + W_y t_s, p1), its corner a, b), stopping at the first corner at
+    or above `bound`."""
+    k, k1, fp = _periodic_cell(p1, axes[8], axes[9], int(axes[10]))
+    i, fx = _grid_index(x1 + wind[0] * t_s, axes[0], axes[1], axes[2], int(axes[3]))
+    j0, fy0 = _grid_index(y1 + wind[2] * t_s, axes[4], axes[5], axes[6], int(axes[7]))
+    j1, fy1 = j0, fy0
+    worst, wa, wb = -1e300, 0, 0
+    for a in range(2):
+        if a:
+            i, fx = _grid_index(x1 + wind[1] * t_s, axes[0], axes[1], axes[2], int(axes[3]))
+        for b in range(2):
+            if a == 0 and b:
+                j1, fy1 = _grid_index(y1 + wind[3] * t_s, axes[4], axes[5], axes[6], int(axes[7]))
+            val = _quad5_cell(v, i, fx, j1 if b else j0, fy1 if b else fy0, k, k1, fp, l, fv, m, fg)
+            if val > worst:
+                worst, wa, wb = val, a, b
+                if worst >= bound:
+                    return worst, wa, wb
+    return worst, wa, wb
+
+
+@nb.njit(cache=True)
+def arc_end(x0, y0, s0, c0, length, turn):
+    """End (x, y) of a track of `length` ft from a heading of sine s0 and cosine c0,
+    turning by `turn` rad (a circular arc: the terminal bands are thin)."""
+    if abs(turn) > 1e-12:
+        r = length / turn
+        st, ct = math.sin(turn), math.cos(turn)
+        return x0 + r * (s0 * ct + c0 * st - s0), y0 - r * (c0 * ct - s0 * st - c0)
+    return x0 + length * c0, y0 + length * s0
+
+
+@nb.njit(cache=True, parallel=True)
+def glide_band(v_old, xs, ys, psis, axes, ok, v_end, g_end, dpsi, t_band, track, wind, constraint, out):
+    """One terminal band: out[i, j, k, l, m] = max(constraint, min over admissible
+    (gamma_c, |mu|) and turn sides of max over wind corners of v_old at the end). Tables per
+    (V node l, gamma node m, control c) from band_tables; wind = [wx_lo, wx_hi, wy_lo,
+    wy_hi]. Exact pruning as energy_slow.glide_band_speed: the previous psi node's best
+    control first, wind corners stopped at the best so far, the search stopped at the
+    constraint; the end V and gamma cells are located once per band."""
+    n_x, n_y, n_p, n_v, n_g = v_old.shape
+    n_c = ok.shape[2]
+    cells_i, cells_f = np.zeros((n_v, n_g, n_c, 2), dtype=np.int64), np.zeros((n_v, n_g, n_c, 2))
+    for l in range(n_v):  # the band's end V and gamma cells, the same at every (x, y, psi) node
+        for m in range(n_g):
+            for c in range(n_c):
+                cells_i[l, m, c, 0], cells_f[l, m, c, 0], cells_i[l, m, c, 1], cells_f[l, m, c, 1] = \
+                    speed_gamma_cell(v_end[l, m, c], g_end[l, m, c], axes)
+    for i in nb.prange(n_x):
+        first = np.full((n_v, n_g), -1, dtype=np.int64)
+        for j in range(n_y):
+            for k in range(n_p):
+                floor = constraint[i, j, k]
+                if floor > 0.0:
+                    for l in range(n_v):
+                        for m in range(n_g):
+                            out[i, j, k, l, m] = v_old[i, j, k, l, m]
+                    continue
+                x0, y0, p0 = xs[i], ys[j], psis[k]
+                s0, c0 = math.sin(p0), math.cos(p0)
+                for l in range(n_v):
+                    for m in range(n_g):
+                        best, best_at = 1e300, -1
+                        for n in range(-1, 3 * n_c):
+                            if n == -1:
+                                if first[l, m] < 0:
+                                    continue
+                                q = first[l, m]
+                            else:
+                                q = n
+                                if q == first[l, m]:
+                                    continue
+                            c, side = q // 3, q % 3 - 1
+                            turn = dpsi[l, m, c]
+                            if not ok[l, m, c] or (side != 0) != (turn != 0.0):
+                                continue
+                            x1, y1 = arc_end(x0, y0, s0, c0, track[l, m, c], side * turn)
+                            worst, _a, _b = worst_corner5(v_old, x1, y1, p0 + side * turn, cells_i[l, m, c, 0],
+                                                          cells_f[l, m, c, 0], cells_i[l, m, c, 1],
+                                                          cells_f[l, m, c, 1], t_band[l, m, c], wind, axes, best)
+                            if worst < best:
+                                best, best_at = worst, q
+                                if best <= floor:
+                                    break
+                        first[l, m] = best_at
+                        if best == 1e300:
+                            best = max(OUTSIDE, floor)
+                        out[i, j, k, l, m] = max(best, floor)
