@@ -5,9 +5,9 @@ height band and switches it for free at every band top. Near the ground its band
 ft deep and last well under a second, so its plan can end a -10 deg glide at 20 ft and ask
 for -3 deg over the last band, which the vehicle cannot follow: it needs about 2 s to pull
 up, and the x-short touchdowns follow (careless-pilot-energy.toml: 51 of 56 misses were
-touchdowns, 44 of them outside the box in x, mostly short; a reading at h = 1.4 ft, gamma =
--3.4 deg, 144 ft short still said inside, as -1 deg over the last 1.4 ft would float
-to the box). Below `top_ft` (scenario key gamma_state_below_ft) gamma is therefore a state
+touchdowns, 48 of them outside the box in x, 35 of those short; a reading at h = 1.4 ft,
+gamma = -3.4 deg, 144 ft short still said inside, as -1 deg over the last 1.4 ft would
+float to the box). Below the scenario key gamma_state_below_ft gamma is therefore a state
 of the march, (x, y, psi, V, gamma), and a pseudo-control is a *target* flight-path angle
 gamma_c and a bank |mu| held over the band, flown as the safety controller flies the plan
 (testbed.safety): the lift that brings gamma to gamma_c at GAMMA_GAIN_PER_S,

@@ -23,7 +23,7 @@ from energy_model_check import fly_model  # noqa: E402
 from conftest import COARSE_SCENARIO, assert_every_inside_run_landed  # noqa: E402
 
 # the coarse test grid (about 25 s single-threaded): smaller slow grids leave it empty
-SMALL = COARSE_SCENARIO.replace("[envelope]\n", "[envelope]\nslow_speed_axis = true\ngamma_state_below_ft = 160.0\n")
+SMALL = COARSE_SCENARIO.replace("[envelope]\n", "[envelope]\nslow_speed_axis = true\ngamma_state_below_ft = 120.0\n")
 
 
 @pytest.fixture(scope="module")
@@ -279,9 +279,9 @@ def energy_pilot_rows(small, tmp_path_factory):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured on this coarse energy-aware envelope (terminal march below 160 ft): of these 12 starts the controller "
+    "measured on this coarse energy-aware envelope (terminal march below 120 ft): of these 12 starts the controller "
     "lands 9 under sampled winds and 6 under the worst-case wind (of runs 0 to 29: 22 and 18 of 30), the misses in x "
-    "and the sink rate; quickstart.toml lands 17 of 24, careless-pilot-energy.toml 176 of 200 and 166 under the "
+    "and the sink rate; quickstart.toml lands 20 of 24, careless-pilot-energy.toml 183 of 200 and 168 under the "
     "worst-case wind (README, 'What the envelope does not yet do')"))
 @pytest.mark.parametrize("wind", ["sampled", "worst-case"])
 def test_pilot_inside_the_energy_aware_envelope_with_the_controller_lands(energy_pilot_rows, wind):
