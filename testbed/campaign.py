@@ -318,6 +318,7 @@ def _init_worker(scn, env_path, out_dir, tracks):
     os.environ["OMP_NUM_THREADS"] = "1"
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _worker_sigterm)
+    sys.unraisablehook = _worker_unraisable
     track = Path(tracks, str(os.getpid()))
     track.write_text("")  # a reused pid must not inherit a dead worker's run
     from testbed import envelope as envelope_mod
@@ -345,6 +346,16 @@ def _worker_sigterm(signum, _frame):
     if _WORKER.get("flying"):
         _WORKER["flying"] = False  # a second SIGTERM, while the log is finalised, is not raised again
         raise Terminated("SIGTERM: the campaign's worker pool was stopped")
+
+
+def _worker_unraisable(info):
+    """In a worker: a Terminated raised inside a ctypes callback (numba loading compiled
+    code, _worker_sigterm) cannot propagate; the grace timer ends the worker instead, so
+    it is expected, not printed as a traceback on the campaign's stderr (a clean-clone CI
+    run of the SIGTERM test caught one). Anything else is reported as usual."""
+    if isinstance(info.exc_value, Terminated):
+        return
+    sys.__unraisablehook__(info)
 
 
 def _end_grace(signum):

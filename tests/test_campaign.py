@@ -524,3 +524,29 @@ def test_folders_that_cannot_take_the_campaign(setup, tmp_path):
 def test_shipped_scenarios_load(name):
     s = scenario.load(Path(__file__).resolve().parent.parent / "scenarios" / f"{name}.toml")
     assert s.name == name and s.raw["campaign"]["runs"] >= 24
+
+
+def test_a_worker_stopped_inside_a_ctypes_callback_prints_no_traceback(capsys):
+    """campaign._worker_unraisable: the Terminated that SIGTERM raises while numba loads
+    compiled code (inside a ctypes callback, where it cannot propagate) is not printed;
+    any other unraisable exception still is (raised here from __del__, also unraisable)."""
+    import sys
+
+    from testbed import campaign
+
+    class RaisesWhenCollected:
+        def __init__(self, exc):
+            self.exc = exc
+
+        def __del__(self):
+            raise self.exc
+
+    hook = sys.unraisablehook
+    sys.unraisablehook = campaign._worker_unraisable
+    try:
+        RaisesWhenCollected(campaign.Terminated("SIGTERM: the campaign's worker pool was stopped"))
+        assert capsys.readouterr().err == ""
+        RaisesWhenCollected(ValueError("something else"))
+        assert "ValueError: something else" in capsys.readouterr().err
+    finally:
+        sys.unraisablehook = hook
