@@ -37,7 +37,7 @@ def fly_model(state, args):
         gamma, bank, wx, wy = plan
         if s[0] <= top + 1e-9:
             air = energy_terminal.band_air(pm, s[0], drop)
-            g0 = min(max(s[4], args[14][14]), args[14][14] + args[14][15] * (args[14][16] - 1))
+            g0 = energy_terminal.on_gamma_axis(s[4], args[14])
             ok, v_end, g_end, dpsi, t, track = energy_terminal.descend(pm, air, drop, s[3], g0, gamma, abs(bank),
                                                                        limits[0], limits[1], limits[2], limits[3])
         else:

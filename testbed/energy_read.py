@@ -9,7 +9,7 @@ import numba as nb
 import numpy as np
 
 from testbed.energy_slow import OUTSIDE, _arc, band_air, band_step, quad, worst_corner
-from testbed.energy_terminal import arc_end, quad5, speed_gamma_cell, worst_corner5
+from testbed.energy_terminal import arc_end, on_gamma_axis, quad5, speed_gamma_cell, worst_corner5
 from testbed.energy_terminal import band_air as terminal_air
 from testbed.energy_terminal import band_step as terminal_step
 from testbed.queries import stretch
@@ -135,9 +135,8 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
     (clamped to the gamma axis: steeper than it is OUTSIDE, the plan still the best pull-up
     from the axis end); out and bank_now as read's. The domain constraint is the caller's."""
     h, x0, y0, v0, psi0 = state[0], state[1], state[2], state[3], state[5]
-    g_lo, g_hi = t_axes[14], t_axes[14] + t_axes[15] * (t_axes[16] - 1)
-    gamma0 = min(max(state[4], g_lo), g_hi)
-    steep = state[4] < g_lo - 1e-9
+    gamma0 = on_gamma_axis(state[4], t_axes)
+    steep = state[4] < t_axes[14] - 1e-9
     if h <= 1e-9:
         value = quad5(t_values[0], x0, y0, psi0, v0, gamma0, t_axes)
         return max(value, OUTSIDE) if steep else value

@@ -213,6 +213,13 @@ def worst_corner5(v, x1, y1, p1, l, fv, m, fg, t_s, wind, axes, bound):
 
 
 @nb.njit(cache=True)
+def on_gamma_axis(gamma, axes):
+    """gamma (rad) clamped to the gamma axis of axes (quad5's), as the terminal reading
+    flies it."""
+    return min(max(gamma, axes[14]), axes[14] + axes[15] * (axes[16] - 1))
+
+
+@nb.njit(cache=True)
 def arc_end(x0, y0, s0, c0, length, turn):
     """End (x, y) of a track of `length` ft from a heading of sine s0 and cosine c0,
     turning by `turn` rad (a circular arc: the terminal bands are thin)."""

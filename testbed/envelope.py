@@ -305,16 +305,21 @@ def energy_read_args(env):
     fmaps = np.array([stretch["fast_h"][0], stretch["gamma"][0], stretch["gamma"][1]])
     values = np.ascontiguousarray(slow.values)
     axes = es_axes(slow.grid, scales)
-    if env.terminal is not None:  # gamma a state below its top (testbed.energy_terminal)
-        term = env.terminal
-        terminal = (np.ascontiguousarray(term.values), np.array(term.metadata["levels_ft"], dtype=np.float64),
-                    np.concatenate([axes, term.metadata["gamma_axis_rad"]]))
-    else:
-        terminal = (np.zeros((1, 2, 2, 2, 2, 2), dtype=values.dtype), np.zeros(0), np.concatenate([axes, [0.0, 1.0, 2.0]]))
     return (values, levels, axes, pm, queries.lookup_args(env.fast), fmaps, gammas, mus,
             np.array([lim["min_alpha_rad"], alpha_hi, lim["min_speed_fps"], lim["max_speed_fps"], max_sink]),
             np.array(table["altitude_ft"], float), np.array(table["bounds"], float),
-            np.array([lim["min_x_ft"], lim["max_x_ft"], lim["max_abs_y_ft"], lim["x_tol_ft"], lim["y_tol_ft"]])) + terminal
+            np.array([lim["min_x_ft"], lim["max_x_ft"], lim["max_abs_y_ft"], lim["x_tol_ft"], lim["y_tol_ft"]])
+            ) + terminal_read_args(env.terminal, axes, values.dtype)
+
+
+def terminal_read_args(terminal, axes, dtype):
+    """The terminal arguments of energy_read.read (t_values, t_levels_ft, t_axes) for a
+    terminal ValueFunction (testbed.energy_terminal), or None: no levels, so every reading
+    is the 4-D march's (axes: energy_slow.quad's; dtype the 4-D values')."""
+    if terminal is None:
+        return np.zeros((1, 2, 2, 2, 2, 2), dtype=dtype), np.zeros(0), np.concatenate([axes, [0.0, 1.0, 2.0]])
+    return (np.ascontiguousarray(terminal.values), np.array(terminal.metadata["levels_ft"], dtype=np.float64),
+            np.concatenate([axes, terminal.metadata["gamma_axis_rad"]]))
 
 
 def flare_limit(record):
@@ -849,26 +854,22 @@ def slow_by_height_speed(problem, fast_vf, progress=print, prune=True):
     lo, started, evaluations = 0.0, time.perf_counter(), 0
     terminal = None
     top_ft = float(problem.spec.get("gamma_state_below_ft", 0.0))
+    low = [h for h in tops if h <= top_ft + 1e-6] if top_ft > 0.0 else []
     if top_ft > 0.0:
-        value, terminal, n_done, evaluations = _terminal_march(problem, grid, value, xs, ys, psis, axes, constraint3, v_nodes,
-                                                               [h for h in tops if h <= top_ft + 1e-6], progress,
-                                                               started)
-        for h in tops[:n_done]:
-            stored[h] = np.min(terminal.values[terminal.metadata["levels_ft"].index(h)], axis=-1)
-        if n_done:
-            lo, tops_left = tops[n_done - 1], tops[n_done:]
-        else:
-            tops_left = tops
-    else:
-        tops_left = tops
+        value, terminal, evaluations = _terminal_march(problem, grid, value, xs, ys, psis, axes, constraint3, v_nodes,
+                                                       low, progress, started)
+        for k, h in enumerate(low, start=1):  # terminal level k is the band top low[k - 1]
+            stored[h] = np.min(terminal.values[k], axis=-1)
+    if low:
+        lo = low[-1]
     out = np.empty_like(value)
-    for k, hi in enumerate(tops_left):
+    for k, hi in enumerate(tops[len(low):]):
         ok, v_end, dpsi, t_band = es.band_tables(pm, fast_args, fmaps, hi, hi - lo, v_nodes, gammas, mus,
                                                  d.min_alpha_rad, d.max_alpha_rad, d.min_speed_fps, d.max_speed_fps,
                                                  lo <= 1e-6, t.max_sink_fps)
         cot = -1.0 / np.tan(gammas)
         wind = problem.wind_box(np.array([0.5 * (lo + hi)]))[0]
-        if k == 0 and terminal is not None and n_done:  # the band above the terminal top
+        if k == 0 and low:  # the band above the terminal top
             out = _junction_band(terminal, xs, ys, psis, axes, ok, v_end, dpsi, t_band, cot, hi - lo, wind,
                                  constraint3, gammas, prune)
         else:
@@ -918,9 +919,9 @@ def _terminal_march(problem, grid5, value4, xs, ys, psis, axes, constraint3, v_n
     """The march's bands up to tops[-1] with gamma a state (testbed.energy_terminal), from
     the 4-D terminal value value4 (x, y, psi, V) at h = 0 (grid5: the slow grid (h, x, y,
     psi, V), whose (x, y, psi, V) axes the terminal value shares). Returns (the 4-D value at the
-    last of these tops, min over gamma: the march above switches gamma for free; the
-    terminal ValueFunction (level index, x, y, psi, V, gamma) with its levels_ft; the number
-    of bands marched; the (V, gamma, control) triples evaluated)."""
+    last of these tops, min over gamma; the terminal ValueFunction (level index, x, y, psi, V,
+    gamma) with its levels_ft, level k at tops[k - 1]; the (V, gamma, control) triples
+    evaluated)."""
     from testbed import energy_slow as es
     from testbed import energy_terminal as et
     d, t = problem.domain, problem.touchdown
@@ -960,7 +961,7 @@ def _terminal_march(problem, grid5, value4, xs, ys, psis, axes, constraint3, v_n
                     pseudo_control_bands=evaluations, system=dict(name="rlv-terminal-glide-bands", control_mode="min"),
                     code_version=f"{reach.__version__}+{PACKAGE_DIGEST[:12]}")
     terminal = reach.ValueFunction(grid, np.stack(stored), metadata)
-    return np.ascontiguousarray(np.min(value, axis=-1)), terminal, len(tops), evaluations
+    return np.ascontiguousarray(np.min(value, axis=-1)), terminal, evaluations
 
 
 def es_axes(grid, scales):

@@ -301,8 +301,7 @@ def test_the_controller_on_the_energy_aware_envelope_lands_more_than_the_pilot_a
 
 def _four_d_args(args):
     """energy_read arguments with the terminal part left out: the 4-D march's reading."""
-    empty = (np.zeros((1, 2, 2, 2, 2, 2), dtype=args[0].dtype), np.zeros(0), np.concatenate([args[2], [0.0, 1.0, 2.0]]))
-    return args[:12] + empty
+    return args[:12] + envelope.terminal_read_args(None, args[2], args[0].dtype)
 
 
 def test_the_terminal_value_is_stored_below_its_top_and_the_march_above_takes_the_best_gamma(small):
