@@ -31,7 +31,7 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
          constraint_box, t_values, t_levels_ft, t_axes, out, bank_now=math.nan):
     """The slow value at state (h, x, y, V, gamma, psi): the march's own step from the
     highest stored level below h (exact between levels). values (n_h, nx, ny, npsi, nV);
-    limits = [alpha_lo, alpha_hi, V_min, V_max, max_sink]; constraint_box = [x_min, x_max,
+    limits = [alpha_lo, alpha_hi, V_min, V_max, max_sink, wings level below (ft)]; constraint_box = [x_min, x_max,
     |y| max, x tolerance, y tolerance] (ft). At or below the terminal top (t_levels_ft[-1],
     when t_levels_ft has levels) the reading is the terminal march's step instead
     (read_terminal: t_values (n_t, nx, ny, npsi, nV, ngamma), t_axes quad5's), and the
@@ -75,7 +75,7 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     junction = n_t > 1 and abs(levels_ft[k] - t_levels_ft[n_t - 1]) < 1e-6
     for c in range(gammas.shape[0]):
         good, ve, dp, tt = band_step(pm, air, fast_vf, fmaps, h, drop, v0, gammas[c], mus[c], limits[0], limits[1],
-                                     limits[2], limits[3], k == zero, limits[4], w)
+                                     limits[2], limits[3], k == zero, limits[4], limits[5], w)
         if not good:
             continue
         length = -drop / math.tan(gammas[c])
@@ -133,7 +133,10 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
     """The terminal value (testbed.energy_terminal) at state, h at most the terminal top:
     the terminal march's step from the stored level below h, from the state's own gamma
     (clamped to the gamma axis: steeper than it is OUTSIDE, the plan still the best pull-up
-    from the axis end); out and bank_now as read's. The domain constraint is the caller's."""
+    from the axis end); out and bank_now as read's. Where no pseudo-control meets the
+    limits the plan is the shallowest target gamma wings level (out[2:] zero): the hardest
+    flare, what limits the damage of a touchdown that is already too steep or too short,
+    rather than the state's own gamma held. The domain constraint is the caller's."""
     h, x0, y0, v0, psi0 = state[0], state[1], state[2], state[3], state[5]
     gamma0 = on_gamma_axis(state[4], t_axes)
     steep = state[4] < t_axes[14] - 1e-9
@@ -151,7 +154,7 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
     cand, n_cand = np.empty((3 * gammas.shape[0], 5)), 0
     for c in range(gammas.shape[0]):
         good, ve, ge, dp, tt, track = terminal_step(pm, air, h, drop, v0, gamma0, gammas[c], mus[c], limits[0],
-                                                    limits[1], limits[2], limits[3], k == 0, limits[4])
+                                                    limits[1], limits[2], limits[3], k == 0, limits[4], limits[5])
         if not good:
             continue
         for side in range(-1, 2):
@@ -164,7 +167,8 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
             if worst < best + tie:
                 n_cand = _record(cand, n_cand, worst, gammas[c], side * mus[c], wind[a], wind[2 + b])
                 best = min(best, worst)
-    if best == 1e300:
+    if best == 1e300:  # no pseudo-control meets the limits: the plan is the hardest flare
+        out[0], out[1], out[2], out[3] = gammas.max(), 0.0, 0.0, 0.0
         return OUTSIDE
     _choose(cand, n_cand, best, tie, bank_now, out)
     return max(best, OUTSIDE) if steep else best

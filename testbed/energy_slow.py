@@ -19,7 +19,7 @@ between two levels is exactly the march's step from the level below):
   descent; the wind (a corner of the bound at the band's middle) drifts it for the band's
   time. V, psi and the time are integrated down the band (midpoint rule, SUBSTEPS).
 - admissible where the lift is available (alpha <= alpha_max), wings level in a band that
-  ends below WINGS_LEVEL_BELOW_FT (wing-tip clearance), no steeper than
+  ends below the scenario's wings_level_below_ft (wing-tip clearance, the roll-out), no steeper than
   FINAL_MIN_GAMMA_RAD in a band that ends below FINAL_BELOW_FT (a final approach the
   flare can follow), V stays in the flight
   domain, (h, V, gamma) at the band's middle (V at its top) is in the fast basin (the flare is still
@@ -46,12 +46,6 @@ GAMMAS_DEG = np.array([-1.0, -1.5, -2.0, -2.5, -3.0, -3.5, -4.0, -5.0, -6.0, -7.
 BANKS_DEG = np.array([0.0, 30.0, 60.0])
 SPEED_STEP_KT = 17.5  # V axis spacing, adjusted so that the touchdown speed limits are nodes
 SUBSTEPS = 4
-# Wing-tip clearance: banked beyond about 36 deg a wing tip (rlv.xml: 10.4 ft outboard of
-# and 7.5 ft above the main gear) is lower than the gear, at 60 deg by 5.3 ft, and the
-# inner loop overshoots a bank change near the ground by up to 10 deg; so a band that ends
-# below this height (ft) is flown wings level (JSBSim campaigns flying the plan from t = 0
-# struck a wing tip in 6 of 40 calm runs without this rule).
-WINGS_LEVEL_BELOW_FT = 20.0
 # A final approach no steeper than FINAL_MIN_GAMMA_RAD in any band that ends below
 # FINAL_BELOW_FT (ft). The march switches gamma for free at each band top, and near the
 # ground its bands last under a second, so without this rule its plan keeps a -20 to -30
@@ -280,14 +274,14 @@ def _fast_inside(fast_vf, fmaps, h, v, gamma, work):
 
 @nb.njit(cache=True)
 def band_step(pm, air, fast_vf, fmaps, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max, ends_on_runway,
-              max_sink, work):
+              max_sink, wings_level_ft, work):
     """One pseudo-control (gamma, |mu|) held from h_top down ds ft from V = v0 (air:
     band_air(pm, h_top, ds)), with the march's admissibility (descend's, the touchdown
     sink in the band that ends on the runway, (h, V, gamma) at the band's middle in the
-    fast basin, wings level in a band ending below WINGS_LEVEL_BELOW_FT, no steeper than
+    fast basin, wings level in a band ending below wings_level_ft, no steeper than
     FINAL_MIN_GAMMA_RAD in a band ending below FINAL_BELOW_FT): (admissible, V at the
     bottom ft/s, heading change rad, time s). work: float64 scratch of at least 6."""
-    if mu != 0.0 and h_top - ds < WINGS_LEVEL_BELOW_FT - 1e-6:
+    if mu != 0.0 and h_top - ds < wings_level_ft - 1e-6:
         return False, v0, 0.0, 0.0
     if gamma < FINAL_MIN_GAMMA_RAD and h_top - ds < FINAL_BELOW_FT - 1e-6:
         return False, v0, 0.0, 0.0
@@ -301,7 +295,7 @@ def band_step(pm, air, fast_vf, fmaps, h_top, ds, v0, gamma, mu, alpha_lo, alpha
 
 @nb.njit(cache=True)
 def band_tables(pm, fast_vf, fmaps, h_top, ds, v_nodes, gammas, mus, alpha_lo, alpha_hi, v_min, v_max,
-                ends_on_runway, max_sink):
+                ends_on_runway, max_sink, wings_level_ft):
     """(ok, v_end, dpsi, t) per (V node, control) for the band from h_top down ds ft."""
     n_v, n_c = v_nodes.shape[0], gammas.shape[0]
     ok = np.zeros((n_v, n_c), dtype=np.bool_)
@@ -311,5 +305,5 @@ def band_tables(pm, fast_vf, fmaps, h_top, ds, v_nodes, gammas, mus, alpha_lo, a
         for c in range(n_c):
             ok[l, c], v_end[l, c], dpsi[l, c], t[l, c] = band_step(
                 pm, air, fast_vf, fmaps, h_top, ds, v_nodes[l], gammas[c], mus[c], alpha_lo, alpha_hi, v_min, v_max,
-                ends_on_runway, max_sink, work)
+                ends_on_runway, max_sink, wings_level_ft, work)
     return ok, v_end, dpsi, t

@@ -20,7 +20,7 @@ its limit (as the box's terms are in theirs), so the plan keeps a margin on the 
 actually reaches (with the sink only a hard limit, the first terminal march flew to 20
 ft/s and JSBSim's attitude lag took 53 of 200 careless-pilot-energy.toml touchdowns over
 it). The rest is energy_slow's: the same box and speed targets, wind corners, constraint, wings level below
-WINGS_LEVEL_BELOW_FT and targets no steeper than FINAL_MIN_GAMMA_RAD. The fast basin is not
+wings_level_below_ft and targets no steeper than FINAL_MIN_GAMMA_RAD. The fast basin is not
 a condition here: the terminal march models the flare itself (the fast margin still
 enters the envelope's margin). The 4-D band just above the top reads the terminal value
 at its own held gamma (the 4-D model arrives with it); the 4-D value stored at the top is
@@ -36,7 +36,7 @@ import math
 import numba as nb
 import numpy as np
 
-from testbed.energy_slow import FINAL_BELOW_FT, FINAL_MIN_GAMMA_RAD, OUTSIDE, WINGS_LEVEL_BELOW_FT
+from testbed.energy_slow import FINAL_BELOW_FT, FINAL_MIN_GAMMA_RAD, OUTSIDE
 from testbed.pointmass import air_at, alpha_for_lift_in, lift_drag_in
 from testbed.rlv_systems import _grid_index, _periodic_cell
 
@@ -109,11 +109,12 @@ def descend(pm, air, ds, v0, gamma0, gamma_c, mu, alpha_lo, alpha_hi, v_min, v_m
 
 @nb.njit(cache=True)
 def band_step(pm, air, h_top, ds, v0, gamma0, gamma_c, mu, alpha_lo, alpha_hi, v_min, v_max, ends_on_runway,
-              max_sink):
+              max_sink, wings_level_ft):
     """One pseudo-control (target gamma_c, |mu|) from (V0, gamma0) at h_top down ds ft (air:
-    band_air(pm, h_top, ds)) with the terminal march's admissibility (module docstring):
-    (admissible, V, gamma at the bottom, heading change rad, time s, ground track ft)."""
-    if mu != 0.0 and h_top - ds < WINGS_LEVEL_BELOW_FT - 1e-6:
+    band_air(pm, h_top, ds)) with the terminal march's admissibility (module docstring;
+    wings level in a band ending below wings_level_ft): (admissible, V, gamma at the
+    bottom, heading change rad, time s, ground track ft)."""
+    if mu != 0.0 and h_top - ds < wings_level_ft - 1e-6:
         return False, v0, gamma0, 0.0, 0.0, 0.0
     if gamma_c < FINAL_MIN_GAMMA_RAD and h_top - ds < FINAL_BELOW_FT - 1e-6:
         return False, v0, gamma0, 0.0, 0.0, 0.0
@@ -125,7 +126,7 @@ def band_step(pm, air, h_top, ds, v0, gamma0, gamma_c, mu, alpha_lo, alpha_hi, v
 
 @nb.njit(cache=True)
 def band_tables(pm, air, h_top, ds, v_nodes, g_nodes, gammas, mus, alpha_lo, alpha_hi, v_min, v_max, ends_on_runway,
-                max_sink):
+                max_sink, wings_level_ft):
     """(ok, v_end, g_end, dpsi, t, track) per (V node, gamma node, control) for the band
     from h_top down ds ft (air: band_air(pm, h_top, ds))."""
     n_v, n_g, n_c = v_nodes.shape[0], g_nodes.shape[0], gammas.shape[0]
@@ -137,7 +138,7 @@ def band_tables(pm, air, h_top, ds, v_nodes, g_nodes, gammas, mus, alpha_lo, alp
             for c in range(n_c):
                 ok[l, m, c], v_end[l, m, c], g_end[l, m, c], dpsi[l, m, c], t[l, m, c], track[l, m, c] = band_step(
                     pm, air, h_top, ds, v_nodes[l], g_nodes[m], gammas[c], mus[c], alpha_lo, alpha_hi, v_min, v_max,
-                    ends_on_runway, max_sink)
+                    ends_on_runway, max_sink, wings_level_ft)
     return ok, v_end, g_end, dpsi, t, track
 
 

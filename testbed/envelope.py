@@ -306,7 +306,9 @@ def energy_read_args(env):
     values = np.ascontiguousarray(slow.values)
     axes = es_axes(slow.grid, scales)
     return (values, levels, axes, pm, queries.lookup_args(env.fast), fmaps, gammas, mus,
-            np.array([lim["min_alpha_rad"], alpha_hi, lim["min_speed_fps"], lim["max_speed_fps"], max_sink]),
+            # envelopes written before the key was a setting were marched with 20 ft
+            np.array([lim["min_alpha_rad"], alpha_hi, lim["min_speed_fps"], lim["max_speed_fps"], max_sink,
+                      meta["spec"].get("wings_level_below_ft", 20.0)]),
             np.array(table["altitude_ft"], float), np.array(table["bounds"], float),
             np.array([lim["min_x_ft"], lim["max_x_ft"], lim["max_abs_y_ft"], lim["x_tol_ft"], lim["y_tol_ft"]])
             ) + terminal_read_args(env.terminal, axes, values.dtype)
@@ -866,7 +868,7 @@ def slow_by_height_speed(problem, fast_vf, progress=print, prune=True):
     for k, hi in enumerate(tops[len(low):]):
         ok, v_end, dpsi, t_band = es.band_tables(pm, fast_args, fmaps, hi, hi - lo, v_nodes, gammas, mus,
                                                  d.min_alpha_rad, d.max_alpha_rad, d.min_speed_fps, d.max_speed_fps,
-                                                 lo <= 1e-6, t.max_sink_fps)
+                                                 lo <= 1e-6, t.max_sink_fps, problem.spec["wings_level_below_ft"])
         cot = -1.0 / np.tan(gammas)
         wind = problem.wind_box(np.array([0.5 * (lo + hi)]))[0]
         if k == 0 and low:  # the band above the terminal top
@@ -943,7 +945,8 @@ def _terminal_march(problem, grid5, value4, xs, ys, psis, axes, constraint3, v_n
     for hi in tops:
         air = et.band_air(pm, hi, hi - lo)
         tables = et.band_tables(pm, air, hi, hi - lo, v_nodes, g_nodes, gammas, mus, d.min_alpha_rad, d.max_alpha_rad,
-                                d.min_speed_fps, d.max_speed_fps, lo <= 1e-6, t.max_sink_fps)
+                                d.min_speed_fps, d.max_speed_fps, lo <= 1e-6, t.max_sink_fps,
+                                problem.spec["wings_level_below_ft"])
         wind = problem.wind_box(np.array([0.5 * (lo + hi)]))[0]
         et.glide_band(value, xs, ys, psis, axes5, *tables, wind, constraint3, out)
         value, out = out, value

@@ -329,8 +329,10 @@ class SafetyController:
     for turns at once. Given the vehicle's actual alpha, bank and wind, the controller
     predicts the state lead_s ahead on the point mass with that attitude held (one RK4
     step) and commands the envelope's optimal control *there*; it takes over when the
-    margin there or now is at or below the threshold. lead_s = 0, or no actual attitude
-    given, is the plain filter at the present state.
+    margin there or now is at or below the threshold. Where the prediction is below the
+    runway (the last lead_s before touchdown) there is no plan there, and the command is
+    the present state's optimum. lead_s = 0, or no actual attitude given, is the plain
+    filter at the present state.
 
     look_ahead_s (s, with the lead): also take over when the margin is at or below the
     threshold where the *nominal* command, held from the predicted state for look_ahead_s
@@ -363,8 +365,12 @@ class SafetyController:
             margin = self._envelope.margin(s, self._source)  # the present margin alone (the Policy's, 7 us)
             ahead = rk4_step(self.policy._pm, s, attitude[0], attitude[1], wind_fps[0], wind_fps[1], self.lead_s)
             alpha, bank, margin_ahead = self.policy.evaluate(ahead, attitude[1])
+            if not ahead[0] > 0.0:  # predicted below the runway: no plan there, fly the present's
+                alpha, bank, _m = self.policy.evaluate(s, attitude[1])
             switch = _lower(margin, margin_ahead)
-            if self.look_ahead_s > 0.0 and switch == switch:
+            # the look-ahead can only lower switch: read it only where it can change the
+            # decision (switch above the threshold that applies now; NaN already takes over)
+            if self.look_ahead_s > 0.0 and switch > self.margin + (self.hysteresis if self.intervening else 0.0):
                 switch = _lower(switch, self._nominal_margin(ahead, nominal_alpha_rad, nominal_bank_rad, wind_fps))
         else:
             alpha, bank, margin = self.policy.evaluate(s)

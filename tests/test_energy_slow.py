@@ -22,8 +22,10 @@ from energy_model_check import fly_model  # noqa: E402
 
 from conftest import COARSE_SCENARIO, assert_every_inside_run_landed  # noqa: E402
 
-# the coarse test grid (about 25 s single-threaded): smaller slow grids leave it empty
-SMALL = COARSE_SCENARIO.replace("[envelope]\n", "[envelope]\nslow_speed_axis = true\ngamma_state_below_ft = 120.0\n")
+# the coarse test grid (about 25 s single-threaded): smaller slow grids leave it empty, and
+# so does the default wings_level_below_ft of 40 ft on this grid (scenarios/coarse-test-energy.toml)
+SMALL = COARSE_SCENARIO.replace("[envelope]\n", "[envelope]\nslow_speed_axis = true\ngamma_state_below_ft = 120.0\n"
+                                "wings_level_below_ft = 20.0\n")
 
 
 @pytest.fixture(scope="module")
@@ -153,15 +155,15 @@ def test_jsbsim_flies_the_energy_aware_envelope_with_the_controller(small, tmp_p
 
 
 def test_the_plan_is_wings_level_in_the_bands_that_end_near_the_ground(small):
-    """Wing-tip clearance (energy_slow.WINGS_LEVEL_BELOW_FT): a band that ends below it is
+    """Wing-tip clearance ([envelope] wings_level_below_ft): a band that ends below it is
     flown wings level, higher bands may bank. Read at random off-centre, off-heading states
     (where a turn is what the plan wants) inside each kind of band."""
-    from testbed.energy_slow import WINGS_LEVEL_BELOW_FT
-
-    _problem, env, _path, _file = small
+    problem, env, _path, _file = small
+    wings_level_ft = problem.spec["wings_level_below_ft"]
     args = envelope.energy_read_args(env)
+    assert args[8][5] == wings_level_ft == 20.0  # the reading's limits carry the scenario's height
     levels = np.array(env.slow.metadata["levels_ft"])
-    above = levels[levels >= WINGS_LEVEL_BELOW_FT - 1e-6]
+    above = levels[levels >= wings_level_ft - 1e-6]
     rng = np.random.default_rng(9)
 
     def plan_banks(h_lo, h_hi):
@@ -173,7 +175,7 @@ def test_the_plan_is_wings_level_in_the_bands_that_end_near_the_ground(small):
             banks.append(plan[1])
         return np.array(banks)
 
-    assert np.all(plan_banks(1.0, WINGS_LEVEL_BELOW_FT - 1.0) == 0.0)
+    assert np.all(plan_banks(1.0, wings_level_ft - 1.0) == 0.0)
     higher = plan_banks(above[1] + 1.0, above[3])
     assert np.any(higher != 0.0)
 
@@ -279,10 +281,10 @@ def energy_pilot_rows(small, tmp_path_factory):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured on this coarse energy-aware envelope (terminal march below 120 ft): of these 12 starts the controller "
-    "lands 9 under sampled winds and 6 under the worst-case wind (of runs 0 to 29: 22 and 18 of 30), the misses in x "
-    "and the sink rate; quickstart.toml lands 20 of 24, careless-pilot-energy.toml 183 of 200 and 168 under the "
-    "worst-case wind (README, 'What the envelope does not yet do')"))
+    "measured on this coarse energy-aware envelope (terminal march below 120 ft, wings level below 20 ft): of these "
+    "12 starts the controller lands 9 under sampled winds and 7 under the worst-case wind (of runs 0 to 29: 21 and 23 "
+    "of 30), the misses in x and the sink rate; quickstart.toml lands 21 of 24, careless-pilot-energy.toml 183 of "
+    "200 and 183 under the worst-case wind (README, 'What the envelope does not yet do')"))
 @pytest.mark.parametrize("wind", ["sampled", "worst-case"])
 def test_pilot_inside_the_energy_aware_envelope_with_the_controller_lands(energy_pilot_rows, wind):
     assert_every_inside_run_landed(energy_pilot_rows[wind, True], 0.01)
@@ -330,6 +332,29 @@ def test_the_terminal_reading_knows_the_vehicle_cannot_float_to_the_box(small):
     assert energy_read.read(floating, *args, plan)[0] < 0.0
 
 
+def test_where_no_pseudo_control_meets_the_limits_the_plan_is_the_hardest_flare(small):
+    """A terminal state from which no pseudo-control meets the touchdown limits (10 ft up,
+    -10 deg at 200 kt: 59 ft/s of sink) reads outside, and its plan is the shallowest
+    target gamma wings level with no wind corner, not the state's own gamma held (a JSBSim
+    trace, careless-pilot-energy.toml with wings level below 60 ft, run 27, flew that
+    into the runway at 28 ft/s: the lead's predicted state was such a state); the
+    command there asks for more alpha than holding gamma."""
+    from testbed.energy_slow import OUTSIDE, controls
+    from testbed.pointmass import alpha_for_lift, lift_drag_gravity
+    from testbed.safety import Policy
+
+    problem, env, _path, _file = small
+    args, plan = envelope.energy_read_args(env), np.full(4, np.nan)
+    s = _state(10.0, -50.0, 200.0, -10.0)
+    assert energy_read.read(s, *args, plan)[0] >= OUTSIDE
+    assert (plan[0], plan[1], plan[2], plan[3]) == (controls()[0].max(), 0.0, 0.0, 0.0)
+    d, pm = problem.domain, problem.point_mass()
+    g = lift_drag_gravity(pm, s[0], s[3], 0.0)[2]
+    hold = alpha_for_lift(pm, s[0], s[3], g * math.cos(s[4]), d.min_alpha_rad, d.max_alpha_rad)
+    alpha, bank, _margin = Policy(env, problem).evaluate(s)
+    assert alpha > hold + math.radians(2.0) and bank == 0.0
+
+
 def test_the_plan_nearest_the_actual_bank_keeps_the_margin_and_stays_within_the_tie(small):
     """energy_read.PLAN_TIE: given the actual bank, the plan is the pseudo-control within
     the tie of the best whose bank is nearest it; the value read (the margin) is the
@@ -355,8 +380,8 @@ def test_the_plan_nearest_the_actual_bank_keeps_the_margin_and_stays_within_the_
 def test_the_plans_lift_is_sized_for_the_actual_bank(small):
     """The energy-aware command's vertical lift at the vehicle's actual bank
     (safety._decomposition_speed's bank_now): banked 40 deg while the plan is wings level
-    (below 20 ft), the command asks for more alpha than at the plan's bank, as the lift
-    divided by cos(40 deg) needs, or the box's maximum."""
+    (below [envelope] wings_level_below_ft), the command asks for more alpha than at the
+    plan's bank, as the lift divided by cos(40 deg) needs, or the box's maximum."""
     from testbed.pointmass import alpha_for_lift, lift_drag_gravity
     from testbed.safety import GAMMA_GAIN_PER_S, Policy
 

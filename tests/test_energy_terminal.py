@@ -75,12 +75,12 @@ def test_the_pull_up_lands_the_touchdown_further_than_holding_the_dive(problem):
     air = et.band_air(pm, 20.0, 20.0)
     good, ve, ge, *_rest = et.band_step(pm, air, 20.0, 20.0, v0, math.radians(-10.0), math.radians(-3.0), 0.0,
                                         d.min_alpha_rad, d.max_alpha_rad, d.min_speed_fps, d.max_speed_fps, True,
-                                        t.max_sink_fps)
+                                        t.max_sink_fps, problem.spec["wings_level_below_ft"])
     assert ge < math.radians(-4.0)
     assert -ve * math.sin(ge) > t.max_sink_fps and not good
     good, ve, ge, *_rest = et.band_step(pm, air, 20.0, 20.0, v0, math.radians(-3.0), math.radians(-3.0), 0.0,
                                         d.min_alpha_rad, d.max_alpha_rad, d.min_speed_fps, d.max_speed_fps, True,
-                                        t.max_sink_fps)
+                                        t.max_sink_fps, problem.spec["wings_level_below_ft"])
     assert good
 
 
@@ -138,3 +138,37 @@ def test_the_band_kernel_is_the_plain_minimax():
     et.glide_band(v_old, xs, ys, psis, axes, ok, v_end, g_end, dpsi, t_band, track, wind, constraint, out)
     expected = _brute_band(v_old, xs, ys, psis, axes, ok, v_end, g_end, dpsi, t_band, track, wind, constraint)
     np.testing.assert_allclose(out, expected, rtol=0, atol=1e-12)
+
+
+def test_the_wings_level_height_is_the_scenarios_in_both_marches(problem):
+    """[envelope] wings_level_below_ft reaches both band models: a band from 60 to 40 ft
+    may bank with the limit at 20 ft and may not with it at 50 ft, in the 4-D march
+    (energy_slow.band_tables) and the terminal one (energy_terminal.band_tables); wings
+    level stays admissible either way."""
+    from testbed.queries import lookup_args
+
+    pm, d, t = problem.point_mass(), problem.domain, problem.touchdown
+    gammas, mus = es.controls()
+    v_nodes = np.array([190.0, 205.0]) * FPS_PER_KT
+    g_nodes = np.radians([-5.0, -3.0])
+    air = et.band_air(pm, 60.0, 20.0)
+    limits = (d.min_alpha_rad, d.max_alpha_rad, d.min_speed_fps, d.max_speed_fps, False, t.max_sink_fps)
+    banked = mus > 0.0
+    for wings_level_ft, may_bank in ((20.0, True), (50.0, False)):
+        ok = et.band_tables(pm, air, 60.0, 20.0, v_nodes, g_nodes, gammas, mus, *limits, wings_level_ft)[0]
+        assert ok[..., banked].any() == may_bank and ok[..., ~banked].any()
+    # the 4-D march's admissibility also asks for the fast basin: an everywhere-inside fast value
+    fast = _everywhere_inside_fast_value(problem)
+    fmaps = np.array([0.0, 0.0, 0.0])
+    for wings_level_ft, may_bank in ((20.0, True), (50.0, False)):
+        ok = es.band_tables(pm, lookup_args(fast), fmaps, 60.0, 20.0, v_nodes, gammas, mus, *limits, wings_level_ft)[0]
+        assert ok[:, banked].any() == may_bank and ok[:, ~banked].any()
+
+
+def _everywhere_inside_fast_value(problem):
+    """A fast (h, V, gamma) value function that is -1 (inside) everywhere on a small grid
+    covering the domain's speeds and flight-path angles."""
+    import reach
+    d = problem.domain
+    grid = reach.Grid([0.0, d.min_speed_fps, -0.6], [4000.0, d.max_speed_fps, 0.3], (4, 4, 4))
+    return reach.ValueFunction(grid, -np.ones(grid.shape), dict(set="V <= 0"))

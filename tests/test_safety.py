@@ -432,6 +432,32 @@ def test_the_lead_commands_the_optimum_ahead_and_takes_over_on_the_margin_ahead(
         SafetyController(env, problem, threshold, 0.02, lead_s=-0.1)
 
 
+def test_the_lead_flies_the_present_command_where_it_predicts_below_the_runway(setup):
+    """lead_s near the ground: where the attitude held for lead_s would take the point mass
+    below the runway there is no plan at the predicted state, so the command is the
+    present state's optimum (the margin and the takeover are unchanged)."""
+    from testbed.pointmass import rk4_step
+
+    env, problem, policy = setup
+    lead, pm = 0.6, problem.point_mass()
+    attitude = (math.radians(5.0), 0.0)
+    rng = np.random.default_rng(13)
+    checked = 0
+    for _ in range(200):
+        s = np.array([rng.uniform(2.0, 12.0), rng.uniform(-600.0, 0.0), rng.uniform(-50.0, 50.0),
+                      rng.uniform(170.0, 210.0) * 1.6878098571, math.radians(rng.uniform(-6.0, -3.0)),
+                      rng.uniform(-0.1, 0.1)])
+        ahead = rk4_step(pm, s, *attitude, 0.0, 0.0, lead)
+        if not (ahead[0] < 0.0 and np.isfinite(env.margin(s))):
+            continue
+        ctl = SafetyController(env, problem, 10.0, 0.02, lead_s=lead)  # above any margin: it flies
+        alpha, bank, intervening, margin = ctl.decide(0.0, s, 0.1, 0.2, attitude)
+        assert intervening and margin == pytest.approx(env.margin(s), abs=1e-12)
+        assert (alpha, bank) == policy.evaluate(s, attitude[1])[:2]
+        checked += 1
+    assert checked >= 20, checked
+
+
 def test_the_look_ahead_takes_over_where_the_nominal_command_would_leave(setup):
     """look_ahead_s: with the margins now and at the lead's predicted state above the
     threshold, the controller still takes over when the nominal command held for
