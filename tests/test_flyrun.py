@@ -93,9 +93,10 @@ def pilot_rows(make):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured with the controller's lead ([controller] lead_s = 0.6): 0 of 6 runs land with sampled wind, 0 of 6 "
+    "measured with the controller's lead ([controller] lead_s = 0.6): 1 of 6 runs land with sampled wind, 1 of 6 "
     "under the worst-case wind (1 and 0 without the lead), most over the sink limit; the 200-run careless-pilot "
-    "campaign lands 33 (16.5 %, Wilson 12.0 to 22.3 %; 18 without the lead), and the energy-aware envelope with "
+    "campaign lands 35 (17.5 %, Wilson 12.9 to 23.4 %; 33 before the lead flew the present command below the "
+    "runway, 18 without the lead), and the energy-aware envelope with "
     "the controller flying from the start 143 of 200 (README, 'What the envelope does not yet do')"))
 @pytest.mark.parametrize("wind", ["sampled", "worst-case"])
 def test_pilot_inside_the_envelope_with_the_controller_lands(pilot_rows, wind):
@@ -105,11 +106,11 @@ def test_pilot_inside_the_envelope_with_the_controller_lands(pilot_rows, wind):
     assert all(r["min_margin"] > 0.0 for r in rows)   # never left the envelope
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured on these 6 starts: controller on lands 0 (sampled wind) and 0 (worst case), off 0 and 0: a tie. At "
-    "campaign scale the controller lands more: careless-pilot.toml 33 of 200 on against 0 of 200 off "
-    "(careless-pilot-off.toml)"))
 def test_controller_off_fails_more_often(pilot_rows):
+    """Measured on these 6 starts: the controller on lands 1 under each wind, off 0 and 0 (a
+    tie at 0 before the lead flew the present command in its last 0.6 s, where its
+    prediction is below the runway); at campaign scale careless-pilot.toml against
+    careless-pilot-off.toml (README)."""
     for wind in ("sampled", "worst-case"):
         on = sum(r["landed"] for r in pilot_rows[wind, True])
         off = sum(r["landed"] for r in pilot_rows[wind, False])
