@@ -26,6 +26,10 @@ _MAX_GRID_POINTS = 2001
 # Table altitudes (ft above the runway) accepted: scenarios reach 60,000 ft, and a wider
 # table would need more than _MAX_GRID_POINTS sampling nodes at the default correlation length.
 ALTITUDE_RANGE_FT = (-1000.0, 100000.0)
+# Mean winds and sigmas accepted (ft/s, magnitude): jet-stream cores reach about 340 ft/s
+# (200 kt); beyond this a table is in the wrong unit (a fuzzed table with sigmas near
+# 1e308 overflowed the bound's mean +/- k sigma to inf, unreported).
+WIND_LIMIT_FPS = 500.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +61,12 @@ class WindProfile:
             if bad.size:
                 raise InputError(f"{self.source}: column {name}, data row {bad[0] + 1}: "
                                  f"{column[bad[0]]} is not a finite number")
+        for name in COLUMNS[1:]:
+            bad = np.flatnonzero(np.abs(getattr(self, name)) > WIND_LIMIT_FPS)
+            if bad.size:
+                raise InputError(f"{self.source}: column {name}, data row {bad[0] + 1}: "
+                                 f"{getattr(self, name)[bad[0]]}, expected at most {WIND_LIMIT_FPS:g} ft/s "
+                                 "in magnitude (a wind in ft/s)")
         for name in ("sigma_wx_fps", "sigma_wy_fps"):
             bad = np.flatnonzero(getattr(self, name) < 0.0)
             if bad.size:

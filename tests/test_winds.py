@@ -118,6 +118,8 @@ BAD_CSVS = [
     (HEADER + "\n0,-8,5,5,5\n", r"at least 2 rows, found 1"),
     (HEADER + "\n0,-8,5,5,5\n1000,-12,7,6\n", r"line 3: 4 fields, expected 5"),
     (HEADER + "\n0,-8,5,5,nan\n1000,-12,7,6,6\n", r"column sigma_wy_fps, data row 1: nan"),
+    (HEADER + "\n0,-8,5,5,5\n1000,-12,7,6,1e308\n", r"column sigma_wy_fps, data row 2: 1e\+308, expected at most 500 ft/s"),
+    (HEADER + "\n0,-800,5,5,5\n1000,-12,7,6,6\n", r"column mean_wx_fps, data row 1: -800.0, expected at most 500 ft/s"),
     ("", r"must have exactly the columns"),
 ]
 
