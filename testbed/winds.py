@@ -61,11 +61,10 @@ class WindProfile:
             if bad.size:
                 raise InputError(f"{self.source}: column {name}, data row {bad[0] + 1}: "
                                  f"{column[bad[0]]} is not a finite number")
-        for name in COLUMNS[1:]:
-            bad = np.flatnonzero(np.abs(getattr(self, name)) > WIND_LIMIT_FPS)
-            if bad.size:
-                raise InputError(f"{self.source}: column {name}, data row {bad[0] + 1}: "
-                                 f"{getattr(self, name)[bad[0]]}, expected at most {WIND_LIMIT_FPS:g} ft/s "
+            too_strong = np.flatnonzero(np.abs(column) > WIND_LIMIT_FPS) if name != "altitude_ft" else []
+            if len(too_strong):
+                raise InputError(f"{self.source}: column {name}, data row {too_strong[0] + 1}: "
+                                 f"{column[too_strong[0]]}, expected at most {WIND_LIMIT_FPS:g} ft/s "
                                  "in magnitude (a wind in ft/s)")
         for name in ("sigma_wx_fps", "sigma_wy_fps"):
             bad = np.flatnonzero(getattr(self, name) < 0.0)
