@@ -15,15 +15,24 @@ from testbed.energy_terminal import band_step as terminal_step
 from testbed.queries import stretch
 from testbed.winds import wind_bound
 
-# The plan's tie (slow-value units, the box's tolerances): given the vehicle's actual bank,
-# the plan is the pseudo-control within PLAN_TIE of the best whose bank is nearest it. The
-# best of 60 pseudo-controls flips between near-equal ones from one decision to the next,
-# +-30 and +-60 deg of bank every few tenths of a second in JSBSim traces, which the inner
-# loop cannot follow: it overshoots (47 deg of bank left at 18 ft), and the sink and wing
-# tips suffer. The margin read stays the best value. careless-pilot-energy.toml (200
-# runs, with the terminal march): 154, 172, 166 and 151 land with ties of 0, 0.005, 0.01
-# and 0.02.
+# The plan's tie (slow-value units, the box's tolerances): given the vehicle's actual bank
+# and flight-path angle, the plan is the pseudo-control within PLAN_TIE of the best nearest
+# the vehicle's attitude, |bank - actual bank| + PLAN_TIE_GAMMA_WEIGHT |gamma - actual
+# gamma| (rad). The best of 60 pseudo-controls flips between near-equal ones from one
+# decision to the next, which the inner loop cannot follow: +-30 and +-60 deg of bank every
+# few tenths of a second in JSBSim traces (it overshoots: 47 deg of bank left at 18 ft),
+# and target gammas 3 to 9 deg apart, each an alpha command from 0 to 20 deg and back
+# within half a second (the flight-path law's lift saturates alpha for a 3 deg error), a
+# dive begun at 90 ft and a touchdown 255 ft short. The margin read stays the best value.
+# careless-pilot-energy.toml (200 runs, seed 11, with the terminal march), the bank alone:
+# 154, 172, 166 and 151 land with ties of 0, 0.005, 0.01 and 0.02. With the flight-path
+# angle too (docs/envelope.md), weight 3 and tie 0.005: 197 land, 189 under the worst-case wind (183
+# and 183 with the bank alone); tie 0.01: 199 and 187; tie 0.02: 176 and 171; weight 10:
+# 195; the gamma only after the bank (weight 0.001): 193.
 PLAN_TIE = 0.005
+# rad of bank per rad of flight-path angle in the plan's tie (the banks are 30 deg apart,
+# the gammas 0.5 to 6 deg)
+PLAN_TIE_GAMMA_WEIGHT = 3.0
 
 
 @nb.njit(cache=True)
@@ -40,7 +49,7 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     receives the plan: gamma rad (the target gamma in the terminal bands), signed bank rad,
     and the worst wind corner (W_x, W_y ft/s) of the best pseudo-control; given the
     vehicle's actual bank bank_now (rad), of the pseudo-control within PLAN_TIE of the best
-    whose bank is nearest it (_choose). Returns (value, on grid): the best value, whichever
+    nearest its bank and its flight-path angle state[4] (_choose). Returns (value, on grid): the best value, whichever
     plan; OUTSIDE where no pseudo-control can fly."""
     h, x0, y0, v0, psi0 = state[0], state[1], state[2], state[3], state[5]
     n = levels_ft.shape[0]
@@ -95,7 +104,7 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
                 best = min(best, worst)
     if best == 1e300:
         return max(OUTSIDE, cons), on
-    _choose(cand, n_cand, best, tie, bank_now, out)
+    _choose(cand, n_cand, best, tie, bank_now, state[4], out)
     return max(best, cons), on
 
 
@@ -107,10 +116,18 @@ def _record(cand, n, value, gamma, bank, wx, wy):
 
 
 @nb.njit(cache=True)
-def _choose(cand, n_cand, best, tie, bank_now, out):
+def _attitude_distance(bank, gamma, bank_now, gamma_now):
+    """How far a pseudo-control (bank, gamma) is from the vehicle's attitude (bank_now,
+    gamma_now), rad of bank: the plan's tie (PLAN_TIE_GAMMA_WEIGHT)."""
+    return abs(bank - bank_now) + PLAN_TIE_GAMMA_WEIGHT * abs(gamma - gamma_now)
+
+
+@nb.njit(cache=True)
+def _choose(cand, n_cand, best, tie, bank_now, gamma_now, out):
     """The plan (out: gamma, bank, W_x, W_y) among the candidate rows (value, gamma, bank,
     W_x, W_y): with tie 0 the first of the best value; else, of those within tie of the
-    best, the one whose bank is nearest bank_now (then the lower value)."""
+    best, the one nearest the vehicle's bank bank_now and flight-path angle gamma_now (rad),
+    by _attitude_distance (then the lower value)."""
     pick = -1
     for r in range(n_cand):
         if cand[r, 0] > best + tie:
@@ -121,7 +138,8 @@ def _choose(cand, n_cand, best, tie, bank_now, out):
             if cand[r, 0] < cand[pick, 0]:
                 pick = r
         else:
-            d_r, d_p = abs(cand[r, 2] - bank_now), abs(cand[pick, 2] - bank_now)
+            d_r = _attitude_distance(cand[r, 2], cand[r, 1], bank_now, gamma_now)
+            d_p = _attitude_distance(cand[pick, 2], cand[pick, 1], bank_now, gamma_now)
             if d_r < d_p - 1e-12 or (abs(d_r - d_p) <= 1e-12 and cand[r, 0] < cand[pick, 0]):
                 pick = r
     out[0], out[1], out[2], out[3] = cand[pick, 1], cand[pick, 2], cand[pick, 3], cand[pick, 4]
@@ -170,7 +188,7 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
     if best == 1e300:  # no pseudo-control meets the limits: the plan is the hardest flare
         out[0], out[1], out[2], out[3] = gammas.max(), 0.0, 0.0, 0.0
         return OUTSIDE
-    _choose(cand, n_cand, best, tie, bank_now, out)
+    _choose(cand, n_cand, best, tie, bank_now, state[4], out)
     return max(best, OUTSIDE) if steep else best
 
 

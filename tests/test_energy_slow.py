@@ -282,9 +282,9 @@ def energy_pilot_rows(small, tmp_path_factory):
 
 @pytest.mark.xfail(strict=True, reason=(
     "measured on this coarse energy-aware envelope (terminal march below 120 ft, wings level below 20 ft): of these "
-    "12 starts the controller lands 9 under sampled winds and 7 under the worst-case wind (of runs 0 to 29: 21 and 23 "
-    "of 30), the misses in x and the sink rate; quickstart.toml lands 21 of 24, careless-pilot-energy.toml 183 of "
-    "200 and 183 under the worst-case wind (README, 'What the envelope does not yet do')"))
+    "12 starts the controller lands 9 under sampled winds and 9 under the worst-case wind (of runs 0 to 29: 22 and 23 "
+    "of 30), the misses in x and the sink rate; quickstart.toml lands 24 of 24, careless-pilot-energy.toml 197 of "
+    "200 and 189 under the worst-case wind (README, 'What the envelope does not yet do')"))
 @pytest.mark.parametrize("wind", ["sampled", "worst-case"])
 def test_pilot_inside_the_energy_aware_envelope_with_the_controller_lands(energy_pilot_rows, wind):
     assert_every_inside_run_landed(energy_pilot_rows[wind, True], 0.01)
@@ -355,15 +355,19 @@ def test_where_no_pseudo_control_meets_the_limits_the_plan_is_the_hardest_flare(
     assert alpha > hold + math.radians(2.0) and bank == 0.0
 
 
-def test_the_plan_nearest_the_actual_bank_keeps_the_margin_and_stays_within_the_tie(small):
+def test_the_plan_nearest_the_actual_attitude_keeps_the_margin(small):
     """energy_read.PLAN_TIE: given the actual bank, the plan is the pseudo-control within
-    the tie of the best whose bank is nearest it; the value read (the margin) is the
-    best's either way. Checked at random low states against the plan read without a bank:
-    the same value, a bank no further from the actual one, and a different plan somewhere."""
+    the tie of the best nearest the vehicle's bank and flight-path angle
+    (|bank - actual| + PLAN_TIE_GAMMA_WEIGHT |gamma - actual|); the value read (the
+    margin) is the best's either way. Checked at random low states against the plan read
+    without a bank (the best): the same value, a plan no further from the attitude, a
+    different bank somewhere and, somewhere, the best's bank with a gamma nearer the
+    vehicle's (the flight-path part of the tie)."""
     _problem, env, _path, _file = small
     args = envelope.energy_read_args(env)
     rng = np.random.default_rng(12)
-    plain, near, changed = np.zeros(4), np.zeros(4), 0
+    plain, near, bank_changed, gamma_nearer = np.zeros(4), np.zeros(4), 0, 0
+    w = energy_read.PLAN_TIE_GAMMA_WEIGHT
     for _ in range(400):
         h = rng.uniform(25.0, 1500.0)
         s = np.array([h, rng.uniform(-8.0, -3.0) * h, rng.uniform(-300.0, 300.0), rng.uniform(180.0, 215.0) * FPS_PER_KT,
@@ -372,9 +376,12 @@ def test_the_plan_nearest_the_actual_bank_keeps_the_margin_and_stays_within_the_
         v_plain, _on = energy_read.read(s, *args, plain)
         v_near, _on = energy_read.read(s, *args, near, bank)
         assert v_near == v_plain
-        assert abs(near[1] - bank) <= abs(plain[1] - bank) + 1e-12
-        changed += near[1] != plain[1]
-    assert changed > 0
+        d_near = abs(near[1] - bank) + w * abs(near[0] - s[4])
+        d_plain = abs(plain[1] - bank) + w * abs(plain[0] - s[4])
+        assert d_near <= d_plain + 1e-12
+        bank_changed += near[1] != plain[1]
+        gamma_nearer += near[1] == plain[1] and abs(near[0] - s[4]) < abs(plain[0] - s[4])
+    assert bank_changed > 0 and gamma_nearer > 0
 
 
 def test_the_plans_lift_is_sized_for_the_actual_bank(small):
