@@ -1,0 +1,118 @@
+"""The two-time-scale decomposition checked against a 6-D value on the final approach.
+
+Below the energy-aware march's terminal top (quickstart.toml: 113 ft) its value
+(testbed.energy_terminal) is a function of all six states: h marched, (x, y, psi, V,
+gamma) on its grid, with the same touchdown set, flight domain and wind bound as the
+decomposition. There it is a direct 6-D reach-avoid value that resolves the +/-100 ft box
+and the flare, which the HJ grid of `[envelope] sixd_grid` cannot on this machine
+(docs/envelope.md). For random states of a final-approach box that both cover, this
+counts how often the decomposition (the default V-free envelope, the fast and slow
+problems' min) and the 6-D value (the terminal reading alone) agree on inside and
+outside. Where they differ, the point-mass model flown from the state with each
+envelope's own command against its own worst-case wind tells which one is right: a
+state that some command lands is capturable, whatever a value says.
+
+    NUMBA_NUM_THREADS=1 python benchmarks/terminal_6d_check.py [--states 3000] [--flights 150]
+
+Prints one JSON object as its last line.
+"""
+
+import argparse
+import json
+import math
+import time
+
+import numpy as np
+
+from consistency import outcome
+from testbed import energy_read, envelope, scenario
+from testbed.safety import Policy, fly_point_mass
+from testbed.units import FPS_PER_KT
+
+# the final-approach box of the draws: h (ft) from 5 ft to 5 ft below the terminal top;
+# x, y (ft); V (kt); gamma (deg, the terminal march's gamma axis); psi (deg)
+BOX = {"x_ft": (-4000.0, 100.0), "y_ft": (-200.0, 200.0), "speed_kt": (150.0, 230.0),
+       "gamma_deg": (-11.5, -1.0), "heading_deg": (-15.0, 15.0)}
+
+
+def load(path):
+    """(problem, envelope) of a scenario file, the envelope computed or loaded."""
+    problem = envelope.Problem.from_scenario(scenario.load(path))
+    env, _path, _loaded = envelope.compute_or_load(problem, envelope.cache_dir(), progress=lambda _m: None)
+    return problem, env
+
+
+def draw(rng, n, top_ft):
+    """n states (h, x, y, V, gamma, psi) uniform in BOX below top_ft, in ft, ft/s, rad."""
+    lo = np.array([5.0, BOX["x_ft"][0], BOX["y_ft"][0], BOX["speed_kt"][0] * FPS_PER_KT,
+                   math.radians(BOX["gamma_deg"][0]), math.radians(BOX["heading_deg"][0])])
+    hi = np.array([top_ft - 5.0, BOX["x_ft"][1], BOX["y_ft"][1], BOX["speed_kt"][1] * FPS_PER_KT,
+                   math.radians(BOX["gamma_deg"][1]), math.radians(BOX["heading_deg"][1])])
+    return rng.uniform(lo, hi, size=(n, 6))
+
+
+def landings(states, policies, limits):
+    """For each state, whether the point mass lands within every limit flown by each
+    policy (problem, Policy) against that policy's worst-case wind: (n, len(policies)) bool."""
+    landed = np.zeros((len(states), len(policies)), dtype=bool)
+    for i, s in enumerate(states):
+        for j, (problem, policy) in enumerate(policies):
+            td, _worst = fly_point_mass(policy, problem, s, worst_wind=True)
+            landed[i, j] = td is not None and outcome(limits, td) == "landed"
+    return landed
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--decomposition", default="scenarios/quickstart-v-free.toml")
+    parser.add_argument("--sixd", default="scenarios/quickstart.toml", help="an energy-aware scenario with a terminal march")
+    parser.add_argument("--states", type=int, default=3000)
+    parser.add_argument("--flights", type=int, default=150, help="states of each class flown (at most)")
+    parser.add_argument("--seed", type=int, default=3)
+    args = parser.parse_args()
+    dec_problem, dec = load(args.decomposition)
+    six_problem, six = load(args.sixd)
+    if six.terminal is None:
+        raise SystemExit(f"{args.sixd}: its envelope has no terminal march ([envelope] gamma_state_below_ft)")
+    top_ft = float(six.terminal.metadata["levels_ft"][-1])
+    rng = np.random.default_rng(args.seed)
+    states = draw(rng, args.states, top_ft)
+    t0 = time.perf_counter()
+    m_dec = dec.margin(states)
+    m_six = energy_read.reads(states, *envelope.energy_read_args(six))
+    known = np.isfinite(m_dec) & np.isfinite(m_six)
+    states, m_dec, m_six = states[known], m_dec[known], m_six[known]
+    in_dec, in_six = m_dec > 0.0, m_six > 0.0
+    classes = {"both inside": in_dec & in_six, "decomposition only": in_dec & ~in_six,
+               "6-D only": ~in_dec & in_six, "both outside": ~in_dec & ~in_six}
+    policies = [(dec_problem, Policy(dec, dec_problem)), (six_problem, Policy(six, six_problem))]
+    report = {}
+    for name, mask in classes.items():
+        idx = np.flatnonzero(mask)
+        flown = idx[rng.permutation(len(idx))[:args.flights]]
+        landed = landings(states[flown], policies, dec_problem.touchdown)
+        # which half of the decomposition says outside: its fast margin (capped by the
+        # flare limit) or its slow margin (Policy.parts)
+        parts = np.array([policies[0][1].parts(s)[3:5] for s in states[flown]]).reshape(-1, 2)
+        report[name] = {"states": int(len(idx)), "share": round(len(idx) / len(states), 4), "flown": int(len(flown)),
+                        "landed_with_decomposition_command": int(landed[:, 0].sum()),
+                        "landed_with_6d_command": int(landed[:, 1].sum()),
+                        "landed_with_either": int((landed[:, 0] | landed[:, 1]).sum()),
+                        "flown_with_decomposition_fast_margin_at_most_0": int((parts[:, 0] <= 0.0).sum()),
+                        "flown_with_decomposition_slow_margin_at_most_0": int((parts[:, 1] <= 0.0).sum())}
+        print(f"{name:>20}: {len(idx):5d} states; of {len(flown)} flown, landed by the decomposition's command "
+              f"{landed[:, 0].sum()}, by the 6-D value's {landed[:, 1].sum()}, by either {(landed[:, 0] | landed[:, 1]).sum()}; "
+              f"the decomposition's fast margin <= 0 at {(parts[:, 0] <= 0.0).sum()}, slow <= 0 at {(parts[:, 1] <= 0.0).sum()}",
+              flush=True)
+    either = in_dec | in_six
+    print(json.dumps({
+        "benchmark": "terminal_6d_check", "decomposition": args.decomposition, "sixd": args.sixd,
+        "terminal_top_ft": top_ft, "box": BOX, "seed": args.seed, "states_drawn": args.states,
+        "states_on_both_grids": int(len(states)),
+        "agree": round(float(np.mean(in_dec == in_six)), 4),
+        "agree_where_either_says_inside": round(float(np.mean((in_dec == in_six)[either])), 4) if either.any() else None,
+        "classes": report, "seconds": round(time.perf_counter() - t0, 1)}))
+
+
+if __name__ == "__main__":
+    main()
