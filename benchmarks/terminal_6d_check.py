@@ -65,7 +65,8 @@ def landings(states, policies, limits):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--decomposition", default="scenarios/quickstart-v-free.toml")
-    parser.add_argument("--sixd", default="scenarios/quickstart.toml", help="an energy-aware scenario with a terminal march")
+    parser.add_argument("--sixd", default="scenarios/quickstart.toml",
+                        help="an energy-aware scenario with a terminal march")
     parser.add_argument("--states", type=int, default=3000)
     parser.add_argument("--flights", type=int, default=150, help="states of each class flown (at most)")
     parser.add_argument("--seed", type=int, default=3)
@@ -94,23 +95,26 @@ def main():
         # which half of the decomposition says outside: its fast margin (capped by the
         # flare limit) or its slow margin (Policy.parts)
         parts = np.array([policies[0][1].parts(s)[3:5] for s in states[flown]]).reshape(-1, 2)
-        report[name] = {"states": int(len(idx)), "share": round(len(idx) / len(states), 4), "flown": int(len(flown)),
-                        "landed_with_decomposition_command": int(landed[:, 0].sum()),
-                        "landed_with_6d_command": int(landed[:, 1].sum()),
-                        "landed_with_either": int((landed[:, 0] | landed[:, 1]).sum()),
-                        "flown_with_decomposition_fast_margin_at_most_0": int((parts[:, 0] <= 0.0).sum()),
-                        "flown_with_decomposition_slow_margin_at_most_0": int((parts[:, 1] <= 0.0).sum())}
-        print(f"{name:>20}: {len(idx):5d} states; of {len(flown)} flown, landed by the decomposition's command "
-              f"{landed[:, 0].sum()}, by the 6-D value's {landed[:, 1].sum()}, by either {(landed[:, 0] | landed[:, 1]).sum()}; "
-              f"the decomposition's fast margin <= 0 at {(parts[:, 0] <= 0.0).sum()}, slow <= 0 at {(parts[:, 1] <= 0.0).sum()}",
-              flush=True)
-    either = in_dec | in_six
+        either = landed[:, 0] | landed[:, 1]
+        entry = report[name] = {
+            "states": int(len(idx)), "share": round(len(idx) / len(states), 4), "flown": int(len(flown)),
+            "landed_with_decomposition_command": int(landed[:, 0].sum()),
+            "landed_with_6d_command": int(landed[:, 1].sum()), "landed_with_either": int(either.sum()),
+            "flown_with_decomposition_fast_margin_at_most_0": int((parts[:, 0] <= 0.0).sum()),
+            "flown_with_decomposition_slow_margin_at_most_0": int((parts[:, 1] <= 0.0).sum())}
+        print(f"{name:>20}: {entry['states']:5d} states; of {entry['flown']} flown, landed by the decomposition's "
+              f"command {entry['landed_with_decomposition_command']}, by the 6-D value's "
+              f"{entry['landed_with_6d_command']}, by either {entry['landed_with_either']}; the decomposition's "
+              f"fast margin <= 0 at {entry['flown_with_decomposition_fast_margin_at_most_0']}, slow <= 0 at "
+              f"{entry['flown_with_decomposition_slow_margin_at_most_0']}", flush=True)
+    said_inside = in_dec | in_six
     print(json.dumps({
         "benchmark": "terminal_6d_check", "decomposition": args.decomposition, "sixd": args.sixd,
         "terminal_top_ft": top_ft, "box": BOX, "seed": args.seed, "states_drawn": args.states,
         "states_on_both_grids": int(len(states)),
         "agree": round(float(np.mean(in_dec == in_six)), 4),
-        "agree_where_either_says_inside": round(float(np.mean((in_dec == in_six)[either])), 4) if either.any() else None,
+        "agree_where_either_says_inside": (round(float(np.mean((in_dec == in_six)[said_inside])), 4)
+                                           if said_inside.any() else None),
         "classes": report, "seconds": round(time.perf_counter() - t0, 1)}))
 
 

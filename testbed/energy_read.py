@@ -26,9 +26,9 @@ from testbed.winds import wind_bound
 # dive begun at 90 ft and a touchdown 255 ft short. The margin read stays the best value.
 # careless-pilot-energy.toml (200 runs, seed 11, with the terminal march), the bank alone:
 # 154, 172, 166 and 151 land with ties of 0, 0.005, 0.01 and 0.02. With the flight-path
-# angle too (docs/envelope.md), weight 3 and tie 0.005: 197 land, 189 under the worst-case wind (183
-# and 183 with the bank alone); tie 0.01: 199 and 187; tie 0.02: 176 and 171; weight 10:
-# 195; the gamma only after the bank (weight 0.001): 193.
+# angle too (docs/envelope.md), weight 3 and tie 0.005: 197 land, 189 under the worst-case
+# wind (183 and 183 with the bank alone); tie 0.01: 199 and 187; tie 0.02: 176 and 171;
+# weight 10: 195; the gamma only after the bank (weight 0.001): 193.
 PLAN_TIE = 0.005
 # rad of bank per rad of flight-path angle in the plan's tie (the banks are 30 deg apart,
 # the gammas 0.5 to 6 deg)
@@ -49,8 +49,8 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     receives the plan: gamma rad (the target gamma in the terminal bands), signed bank rad,
     and the worst wind corner (W_x, W_y ft/s) of the best pseudo-control; given the
     vehicle's actual bank bank_now (rad), of the pseudo-control within PLAN_TIE of the best
-    nearest its bank and its flight-path angle state[4] (_choose). Returns (value, on grid): the best value, whichever
-    plan; OUTSIDE where no pseudo-control can fly."""
+    nearest its bank and its flight-path angle state[4] (_choose). Returns (value, on
+    grid): the best value, whichever plan; OUTSIDE where no pseudo-control can fly."""
     h, x0, y0, v0, psi0 = state[0], state[1], state[2], state[3], state[5]
     n = levels_ft.shape[0]
     cons = -min(min((x0 - constraint_box[0]) / constraint_box[3], (constraint_box[1] - x0) / constraint_box[3]),
