@@ -40,8 +40,8 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
          constraint_box, t_values, t_levels_ft, t_axes, out, bank_now=math.nan):
     """The slow value at state (h, x, y, V, gamma, psi): the march's own step from the
     highest stored level below h (exact between levels). values (n_h, nx, ny, npsi, nV);
-    limits = [alpha_lo, alpha_hi, V_min, V_max, max_sink, wings level below (ft)]; constraint_box = [x_min, x_max,
-    |y| max, x tolerance, y tolerance] (ft). At or below the terminal top (t_levels_ft[-1],
+    limits = [alpha_lo, alpha_hi, V_min, V_max, max_sink, wings level below (ft)];
+    constraint_box = [x_min, x_max, |y| max, x tolerance, y tolerance] (ft). At or below the terminal top (t_levels_ft[-1],
     when t_levels_ft has levels) the reading is the terminal march's step instead
     (read_terminal: t_values (n_t, nx, ny, npsi, nV, ngamma), t_axes quad5's), and the
     band just above it ends on the terminal value at each pseudo-control's own gamma

@@ -1,5 +1,5 @@
 """The check the project exists for, on the shipped main scenario (scenarios/quickstart.toml:
-its energy-aware envelope, its seed and its 24 careless-pilot runs, logging off): every run
+its energy-aware envelope, its seed and its 24 careless-pilot runs, flown without logs): every run
 started inside the envelope with the margin lands within every constraint in sampled winds
 inside the bound. Its companions on the same envelope: the same starts with the
 controller off land less often, and starts outside the envelope under the worst-case wind
@@ -17,10 +17,10 @@ from testbed.flyrun import fly_run
 QUICKSTART = Path(__file__).resolve().parents[1] / "scenarios" / "quickstart.toml"
 
 
-def _variant(root, name, text, extra=""):
-    """quickstart.toml with logging off (and `extra` appended), loaded."""
+def _variant(root, name, text):
+    """A variant of quickstart.toml, written to root and loaded."""
     path = root / f"{name}.toml"
-    path.write_text(text.replace("mcap = true", "mcap = false").replace("rerun = true", "rerun = false") + extra)
+    path.write_text(text)
     return scenario.load(path)
 
 
@@ -31,12 +31,13 @@ def quickstart_rows(tmp_path_factory):
     "off", "outside"."""
     root = tmp_path_factory.mktemp("quickstart")
     text = QUICKSTART.read_text()
-    assert "\n[wind_sampling]" not in text and "enabled = true" in text  # the variants below rely on it
+    # the variants below rely on these
+    assert "\n[wind_sampling]" not in text and "enabled = true" in text and 'distribution = "inside"' in text
     variants = {
         "on": _variant(root, "on", text),
         "off": _variant(root, "off", text.replace("enabled = true", "enabled = false")),
-        "outside": _variant(root, "outside", text.replace('distribution = "inside"', 'distribution = "outside"'),
-                            '\n[wind_sampling]\nmode = "worst-case"\n'),
+        "outside": _variant(root, "outside", text.replace('distribution = "inside"', 'distribution = "outside"')
+                            + '\n[wind_sampling]\nmode = "worst-case"\n'),
     }
     env, env_file, loaded = envelope.compute_or_load(envelope.Problem.from_scenario(variants["on"]), root / "cache",
                                                      progress=lambda _m: None)
