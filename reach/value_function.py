@@ -74,7 +74,7 @@ class ValueFunction:
         for name, array in sorted(self._arrays().items()):
             array = np.ascontiguousarray(array)
             h.update(f"{name}:{array.dtype.str}:{array.shape};".encode())
-            h.update(array.tobytes())
+            h.update(memoryview(array).cast("B"))  # the bytes of tobytes(), not copied
         h.update(self._metadata_json().encode())
         return h.hexdigest()
 

@@ -8,11 +8,11 @@ import math
 import numba as nb
 import numpy as np
 
-from testbed.energy_slow import OUTSIDE, _arc, band_air, band_step, quad, worst_corner
+from testbed.energy_slow import OUTSIDE, _arc, _fast_inside, band_air, band_flight, quad, worst_corner
 from testbed.energy_terminal import arc_end, on_gamma_axis, quad5, speed_gamma_cell, worst_corner5
 from testbed.energy_terminal import band_air as terminal_air
 from testbed.energy_terminal import band_step as terminal_step
-from testbed.queries import stretch
+from testbed.queries import flare_margin, lookup, stretch
 from testbed.winds import wind_bound
 
 # The plan's tie (slow-value units, the box's tolerances): given the vehicle's actual bank
@@ -24,7 +24,7 @@ from testbed.winds import wind_bound
 # and target gammas 3 to 9 deg apart, each an alpha command from 0 to 20 deg and back
 # within half a second (the flight-path law's lift saturates alpha for a 3 deg error), a
 # dive begun at 90 ft and a touchdown 255 ft short. The margin read stays the best value.
-# careless-pilot-energy.toml (200 runs, seed 11, with the terminal march), the bank alone:
+# careless-pilot.toml (200 runs, seed 11, with the terminal march), the bank alone:
 # 154, 172, 166 and 151 land with ties of 0, 0.005, 0.01 and 0.02. With the flight-path
 # angle too (docs/envelope.md), weight 3 and tie 0.005: 197 land, 189 under the worst-case
 # wind (183 and 183 with the bank alone); tie 0.01: 199 and 187; tie 0.02: 176 and 171;
@@ -83,10 +83,11 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     # the band above the terminal top arrives with its held gamma: read there at that gamma
     junction = n_t > 1 and abs(levels_ft[k] - t_levels_ft[n_t - 1]) < 1e-6
     for c in range(gammas.shape[0]):
-        good, ve, dp, tt = band_step(pm, air, fast_vf, fmaps, h, drop, v0, gammas[c], mus[c], limits[0], limits[1],
-                                     limits[2], limits[3], k == zero, limits[4], limits[5], w)
+        good, ve, dp, tt = band_flight(pm, air, h, drop, v0, gammas[c], mus[c], limits[0], limits[1], limits[2],
+                                       limits[3], k == zero, limits[4], limits[5])
         if not good:
             continue
+        fast = -1  # band_step's fast-basin test, made once the control could be recorded (exact)
         length = -drop / math.tan(gammas[c])
         for side in range(-1, 2):
             if (side != 0) != (mus[c] != 0.0):
@@ -100,6 +101,10 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
             else:
                 worst, a, b = worst_corner(values[k], x1, y1, p1, ve, tt, wind, axes, best + tie)
             if worst < best + tie:
+                if fast < 0:
+                    fast = 1 if _fast_inside(fast_vf, fmaps, h - 0.5 * drop, v0, gammas[c], w) else 0
+                if fast == 0:
+                    break
                 n_cand = _record(cand, n_cand, worst, gammas[c], side * mus[c], wind[a], wind[2 + b])
                 best = min(best, worst)
     if best == 1e300:
@@ -203,3 +208,21 @@ def reads(states, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limi
                          wind_altitude_ft, wind_bounds, constraint_box, t_values, t_levels_ft, t_axes, plan)
         res[i] = -value if on else np.nan
     return res
+
+
+@nb.njit(cache=True)
+def margin_one(state, fast_sign, energy, work, out):
+    """Envelope.margin at one state for an energy-aware envelope, compiled in one call:
+    min(fast margin, flare limit, slow margin), NaN off the grids. energy: the arguments
+    of read after state, up to out (envelope.energy_read_args; their pm, alpha max and
+    sink limit are the flare limit's); work: float64 scratch of at least 6; out (4)
+    receives the slow reading's plan, as read's."""
+    x, grad, fmaps = work[0:3], work[3:6], energy[5]
+    x[0], x[1], x[2] = stretch(state[0], fmaps[0], 0.0), state[3], stretch(state[4], fmaps[1], fmaps[2])
+    vf, on_fast = lookup(energy[4], x, grad)
+    vs, on_slow = read(state, energy[0], energy[1], energy[2], energy[3], energy[4], energy[5], energy[6],
+                       energy[7], energy[8], energy[9], energy[10], energy[11], energy[12], energy[13], energy[14], out)
+    if not (on_fast and on_slow):
+        return math.nan
+    limits = energy[8]
+    return min(fast_sign * vf, flare_margin(state, energy[3], limits[1], limits[4]), -vs)

@@ -37,7 +37,7 @@ import math
 import numba as nb
 import numpy as np
 
-from testbed.pointmass import air_at, alpha_for_lift_in, lift_drag_in
+from testbed.pointmass import air_at, lift_drag_for_lift_in
 from testbed.queries import lookup, stretch
 from testbed.rlv_systems import _grid_index, _periodic_cell
 
@@ -51,9 +51,9 @@ SUBSTEPS = 4
 # ground its bands last under a second, so without this rule its plan keeps a -20 to -30
 # deg descent down to a few hundred feet and then asks for -3 deg. The vehicle needs about
 # 2 s at full lift to pull up from -20 deg and loses 100 to 170 ft of height doing it, so it
-# lands short: 66 of 198 careless-pilot-energy.toml touchdowns were short of the box, 2
+# lands short: 66 of 198 careless-pilot.toml touchdowns were short of the box, 2
 # long. 10 deg is about the best-L/D glide (L/D near 6), so the final is not forced to
-# bleed speed. Measured (careless-pilot-energy.toml, 200 runs, seed 11) in the README: -10
+# bleed speed. Measured (careless-pilot.toml, 200 runs, seed 11) in docs/envelope.md: -10
 # deg lands 144 against 121 without the rule (-8 and -6 deg: 157 and 146, but -8 deg
 # empties the coarse test grid's envelope).
 FINAL_BELOW_FT = 400.0
@@ -74,16 +74,15 @@ def speed_axis(domain, touchdown, step_kt=SPEED_STEP_KT):
 
 
 @nb.njit(cache=True)
-def _rates(pm, rho, a, g, v, sg, cg, mu, alpha_lo, alpha_hi):
-    """(ok, dV, dpsi, dt) per ft of descent holding gamma (sin sg, cos cg) banked mu, in
-    air of density rho, speed of sound a and gravity g (pointmass.air_at)."""
-    need = g * cg / math.cos(mu)
-    alpha = alpha_for_lift_in(pm, rho, a, v, need, alpha_lo, alpha_hi)
-    lift, drag = lift_drag_in(pm, rho, a, v, alpha)
+def _rates(pm, rho, a, g, v, sg, cg, cos_mu, tan_mu, alpha_lo, alpha_hi):
+    """(ok, dV, dpsi, dt) per ft of descent holding gamma (sin sg, cos cg) banked mu (cos
+    and tan), in air of density rho, speed of sound a and gravity g (pointmass.air_at)."""
+    need = g * cg / cos_mu
+    lift, drag = lift_drag_for_lift_in(pm, rho, a, v, need, alpha_lo, alpha_hi)
     sink = -v * sg
     if lift < 0.999 * need or sink <= 0.0:
         return False, 0.0, 0.0, 0.0
-    return True, (-drag - g * sg) / sink, g * math.tan(mu) / v / sink, 1.0 / sink
+    return True, (-drag - g * sg) / sink, g * tan_mu / v / sink, 1.0 / sink
 
 
 @nb.njit(cache=True)
@@ -107,19 +106,21 @@ def descend(pm, air, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max):
     (band_air of its top and ds): (admissible, V at the bottom ft/s, heading change rad
     (for mu > 0), time s)."""
     sg, cg = math.sin(gamma), math.cos(gamma)
+    cos_mu, tan_mu = math.cos(mu), math.tan(mu)  # once, not at each of the 8 rates
     v, dpsi, t = v0, 0.0, 0.0
     if ds <= 0.0:
         return True, v0, 0.0, 0.0
     step = ds / SUBSTEPS
     for s in range(SUBSTEPS):
-        ok, dv1, _p1, _t1 = _rates(pm, air[2 * s, 0], air[2 * s, 1], air[2 * s, 2], v, sg, cg, mu, alpha_lo, alpha_hi)
+        ok, dv1, _p1, _t1 = _rates(pm, air[2 * s, 0], air[2 * s, 1], air[2 * s, 2], v, sg, cg, cos_mu, tan_mu,
+                                   alpha_lo, alpha_hi)
         if not ok:
             return False, v, dpsi, t
         vm = v + 0.5 * step * dv1
         if vm <= 1.0:
             return False, v, dpsi, t
-        ok, dv2, dp2, dt2 = _rates(pm, air[2 * s + 1, 0], air[2 * s + 1, 1], air[2 * s + 1, 2], vm, sg, cg, mu,
-                                   alpha_lo, alpha_hi)
+        ok, dv2, dp2, dt2 = _rates(pm, air[2 * s + 1, 0], air[2 * s + 1, 1], air[2 * s + 1, 2], vm, sg, cg, cos_mu,
+                                   tan_mu, alpha_lo, alpha_hi)
         if not ok:
             return False, v, dpsi, t
         v += step * dv2
@@ -281,14 +282,24 @@ def band_step(pm, air, fast_vf, fmaps, h_top, ds, v0, gamma, mu, alpha_lo, alpha
     fast basin, wings level in a band ending below wings_level_ft, no steeper than
     FINAL_MIN_GAMMA_RAD in a band ending below FINAL_BELOW_FT): (admissible, V at the
     bottom ft/s, heading change rad, time s). work: float64 scratch of at least 6."""
+    good, ve, dp, tt = band_flight(pm, air, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max,
+                                   ends_on_runway, max_sink, wings_level_ft)
+    if good and not _fast_inside(fast_vf, fmaps, h_top - 0.5 * ds, v0, gamma, work):
+        good = False
+    return good, ve, dp, tt
+
+
+@nb.njit(cache=True)
+def band_flight(pm, air, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max, ends_on_runway, max_sink,
+                wings_level_ft):
+    """band_step without its fast-basin test, for a reader that makes that test (the
+    dearest after the descent) only for the pseudo-controls that could be its best."""
     if mu != 0.0 and h_top - ds < wings_level_ft - 1e-6:
         return False, v0, 0.0, 0.0
     if gamma < FINAL_MIN_GAMMA_RAD and h_top - ds < FINAL_BELOW_FT - 1e-6:
         return False, v0, 0.0, 0.0
     good, ve, dp, tt = descend(pm, air, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max)
     if good and ends_on_runway and -ve * math.sin(gamma) > max_sink:
-        good = False
-    if good and not _fast_inside(fast_vf, fmaps, h_top - 0.5 * ds, v0, gamma, work):
         good = False
     return good, ve, dp, tt
 

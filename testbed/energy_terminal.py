@@ -4,7 +4,7 @@ Why: the energy-aware march (testbed.energy_slow) holds a flight-path angle over
 height band and switches it for free at every band top. Near the ground its bands are 20
 ft deep and last well under a second, so its plan can end a -10 deg glide at 20 ft and ask
 for -3 deg over the last band, which the vehicle cannot follow: it needs about 2 s to pull
-up, and the x-short touchdowns follow (careless-pilot-energy.toml: 51 of 56 misses were
+up, and the x-short touchdowns follow (careless-pilot.toml: 51 of 56 misses were
 touchdowns, 48 of them outside the box in x, 35 of those short; a reading at h = 1.4 ft,
 gamma = -3.4 deg, 144 ft short still said inside, as -1 deg over the last 1.4 ft would
 float to the box). Below the scenario key gamma_state_below_ft gamma is therefore a state
@@ -18,7 +18,7 @@ So gamma, V, psi, the time and the ground track are integrated down the band tog
 The target at h = 0 adds the touchdown sink -V sin(gamma) to energy_slow's, in units of
 its limit (as the box's terms are in theirs), so the plan keeps a margin on the sink it
 actually reaches (with the sink only a hard limit, the first terminal march flew to 20
-ft/s and JSBSim's attitude lag took 53 of 200 careless-pilot-energy.toml touchdowns over
+ft/s and JSBSim's attitude lag took 53 of 200 careless-pilot.toml touchdowns over
 it). The rest is energy_slow's: the same box and speed targets, wind corners, constraint, wings level below
 wings_level_below_ft and targets no steeper than FINAL_MIN_GAMMA_RAD. The fast basin is not
 a condition here: the terminal march models the flare itself (the fast margin still
@@ -37,7 +37,7 @@ import numba as nb
 import numpy as np
 
 from testbed.energy_slow import FINAL_BELOW_FT, FINAL_MIN_GAMMA_RAD, OUTSIDE
-from testbed.pointmass import air_at, alpha_for_lift_in, lift_drag_in
+from testbed.pointmass import air_at, lift_drag_for_lift_in
 from testbed.rlv_systems import _grid_index, _periodic_cell
 
 GAMMA_GAIN_PER_S = 1.0  # k of the controller's flight-path law (testbed.safety flies the same)
@@ -52,19 +52,18 @@ def gamma_axis():
 
 
 @nb.njit(cache=True)
-def _rates(pm, rho, a, g, v, gamma, gamma_c, mu, alpha_lo, alpha_hi):
+def _rates(pm, rho, a, g, v, gamma, gamma_c, cos_mu, sin_mu, alpha_lo, alpha_hi):
     """(ok, dV, dgamma, dpsi, dt, dtrack) per ft of descent flying the controller's law
-    toward gamma_c banked mu in air (rho, a, g); ok False where the vehicle is not
-    descending."""
+    toward gamma_c banked mu (cos and sin) in air (rho, a, g); ok False where the vehicle
+    is not descending."""
     cg = math.cos(gamma)
-    want = (v * GAMMA_GAIN_PER_S * (gamma_c - gamma) + g * cg) / math.cos(mu)
-    alpha = alpha_for_lift_in(pm, rho, a, v, want, alpha_lo, alpha_hi)
-    lift, drag = lift_drag_in(pm, rho, a, v, alpha)
+    want = (v * GAMMA_GAIN_PER_S * (gamma_c - gamma) + g * cg) / cos_mu
+    lift, drag = lift_drag_for_lift_in(pm, rho, a, v, want, alpha_lo, alpha_hi)
     sink = -v * math.sin(gamma)
     if sink <= 0.0:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0
-    return (True, (-drag - g * math.sin(gamma)) / sink, (lift * math.cos(mu) - g * cg) / v / sink,
-            lift * math.sin(mu) / (v * cg) / sink, 1.0 / sink, v * cg / sink)
+    return (True, (-drag - g * math.sin(gamma)) / sink, (lift * cos_mu - g * cg) / v / sink,
+            lift * sin_mu / (v * cg) / sink, 1.0 / sink, v * cg / sink)
 
 
 @nb.njit(cache=True)
@@ -83,18 +82,19 @@ def descend(pm, air, ds, v0, gamma0, gamma_c, mu, alpha_lo, alpha_hi, v_min, v_m
     of feet deep), SUBSTEPS midpoint steps in height: (admissible, V ft/s and gamma rad at
     the bottom, heading change rad (for mu > 0), time s, ground track ft)."""
     rho, a, g = air[0], air[1], air[2]
+    cos_mu, sin_mu = math.cos(mu), math.sin(mu)  # once, not at each of the 8 rates
     v, gamma, dpsi, t, track = v0, gamma0, 0.0, 0.0, 0.0
     if ds <= 0.0:
         return True, v, gamma, 0.0, 0.0, 0.0
     step = ds / SUBSTEPS
     for s in range(SUBSTEPS):
-        ok, dv1, dg1, _p, _t, _x = _rates(pm, rho, a, g, v, gamma, gamma_c, mu, alpha_lo, alpha_hi)
+        ok, dv1, dg1, _p, _t, _x = _rates(pm, rho, a, g, v, gamma, gamma_c, cos_mu, sin_mu, alpha_lo, alpha_hi)
         if not ok:
             return False, v, gamma, dpsi, t, track
         vm, gm = v + 0.5 * step * dv1, gamma + 0.5 * step * dg1
         if vm <= 1.0 or gm >= 0.0:
             return False, v, gamma, dpsi, t, track
-        ok, dv2, dg2, dp2, dt2, dx2 = _rates(pm, rho, a, g, vm, gm, gamma_c, mu, alpha_lo, alpha_hi)
+        ok, dv2, dg2, dp2, dt2, dx2 = _rates(pm, rho, a, g, vm, gm, gamma_c, cos_mu, sin_mu, alpha_lo, alpha_hi)
         if not ok:
             return False, v, gamma, dpsi, t, track
         v += step * dv2

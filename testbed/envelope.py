@@ -355,7 +355,7 @@ class Envelope:
         self._by_height = "marched_in" in slow.metadata
         self._speed_axis = bool(slow.metadata.get("speed_axis", False))
         if self._speed_axis:
-            self._energy_args = energy_read_args(self)
+            self._energy_args, self._plan = energy_read_args(self), np.empty(4)
         if self._by_height:
             table = self.meta["wind_bound_table"]
             self._slow_args = (queries.lookup_args(slow), to_physical(slow.grid.coordinate_vectors[0], *self._maps[0]),
@@ -385,12 +385,13 @@ class Envelope:
                 raise ValueError("this envelope has no 6D value function")
             return -self.sixd.value(self.grid_state(s))  # the 6D check is reach-avoid: inside is V <= 0
         if self._speed_axis:
+            from testbed import energy_read
+            if s.ndim == 1:  # one compiled call: the controller's present margin
+                return energy_read.margin_one(s, self._fast_sign, self._energy_args, self._work, self._plan)
             states = np.ascontiguousarray(np.atleast_2d(s), dtype=np.float64)
             fast = self._fast_sign * self.fast.value(self.grid_state(states, gamma=True)[:, [0, 3, 4]])
             fast = np.minimum(fast, queries.flare_margins(states, *self._flare))
-            from testbed import energy_read
-            margin = np.minimum(fast, energy_read.reads(states, *self._energy_args))
-            return float(margin[0]) if s.ndim == 1 else margin
+            return np.minimum(fast, energy_read.reads(states, *self._energy_args))
         if s.ndim == 1:
             (sh, _), (sx, _), (sy, _), (sg, cg) = self._maps[0], self._maps[1], self._maps[2], self._gamma_map
             fh = self._fast_h_map[0]
@@ -452,7 +453,7 @@ def _hash_arrays(arrays):
             continue
         a = np.ascontiguousarray(arrays[name])
         h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
-        h.update(a.tobytes())
+        h.update(memoryview(a).cast("B"))  # the bytes of tobytes(), without copying 430 MB
     return h.hexdigest()
 
 
@@ -461,12 +462,12 @@ def _value_function(data, name):
                       tuple(int(n) for n in data[f"{name}__grid_shape"]),
                       periodic=tuple(int(a) for a in data[f"{name}__grid_periodic"]))
     has_slices = f"{name}__slices" in data
-    vf = reach.ValueFunction(grid, data[f"{name}__values"], json.loads(str(data[f"{name}__metadata"])),
-                             times=data[f"{name}__times"] if has_slices else None,
-                             slices=data[f"{name}__slices"] if has_slices else None)
-    if vf.content_hash() != str(data[f"{name}__content_hash"]):
-        raise ValueError(f"{name} value function: content hash mismatch")
-    return vf
+    # its own content hash is not recomputed: the file's, checked first, covers its arrays
+    # and metadata (and the stored hash), and a second pass over 430 MB would double the
+    # load (each campaign worker loads the envelope)
+    return reach.ValueFunction(grid, data[f"{name}__values"], json.loads(str(data[f"{name}__metadata"])),
+                               times=data[f"{name}__times"] if has_slices else None,
+                               slices=data[f"{name}__slices"] if has_slices else None)
 
 
 def load(path):

@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from testbed.aero import alpha_for_lift_coefficient, coefficients
+from testbed.aero import alpha_for_lift_coefficient, coefficients, coefficients_for_lift
 from testbed.atmosphere import (density_speed_of_sound, exponential_density_speed_of_sound,
                                 gravity_fps2)
 from testbed.errors import InputError
@@ -113,6 +113,17 @@ def alpha_for_lift_in(p, rho, a, V, lift_per_mass, alpha_lo, alpha_hi):
     cl = lift_per_mass / (0.5 * rho * V * V * p.S_over_m)
     alpha = alpha_for_lift_coefficient(cl, V / a, p.alpha_bp_deg, p.mach_bp, p.CL)
     return min(max(alpha, alpha_lo), alpha_hi)
+
+
+@nb.njit(cache=True)
+def lift_drag_for_lift_in(p, rho, a, V, lift_per_mass, alpha_lo, alpha_hi):
+    """(L/m, D/m) in ft/s^2 at the angle of attack alpha_for_lift_in gives: the lift asked
+    for where alpha_lo..alpha_hi (rad) can give it, with its drag. lift_drag_in at
+    alpha_for_lift_in's alpha, to rounding, in half the time (aero.coefficients_for_lift)."""
+    q_s_over_m = 0.5 * rho * V * V * p.S_over_m
+    cl, cd = coefficients_for_lift(lift_per_mass / q_s_over_m, V / a, alpha_lo, alpha_hi, p.alpha_bp_deg, p.mach_bp,
+                                   p.CL, p.CD)
+    return q_s_over_m * cl, q_s_over_m * cd
 
 
 @nb.njit(cache=True)

@@ -520,10 +520,22 @@ def test_folders_that_cannot_take_the_campaign(setup, tmp_path):
     assert sorted(Path(tmp_path / "busy").iterdir()) == [tmp_path / "busy" / "notes.txt"]
 
 
-@pytest.mark.parametrize("name", ["quickstart", "quickstart-v-free", "paper", "careless-pilot", "careless-pilot-energy", "careless-pilot-off", "gusty"])
+@pytest.mark.parametrize("name", ["quickstart", "quickstart-v-free", "paper", "careless-pilot", "careless-pilot-v-free", "careless-pilot-off", "gusty"])
 def test_shipped_scenarios_load(name):
     s = scenario.load(Path(__file__).resolve().parent.parent / "scenarios" / f"{name}.toml")
     assert s.name == name and s.raw["campaign"]["runs"] >= 24
+
+
+def test_the_careless_pilot_twins_differ_only_in_the_controller():
+    """careless-pilot.toml and careless-pilot-off.toml are a paired comparison: the same
+    envelope, starts, winds and pilot (run K the same flight in both), the controller on
+    in one and off in the other."""
+    folder = Path(__file__).resolve().parent.parent / "scenarios"
+    on, off = (scenario.load(folder / f"{n}.toml").raw for n in ("careless-pilot", "careless-pilot-off"))
+    assert on["controller"].pop("enabled") is True and off["controller"].pop("enabled") is False
+    for raw in (on, off):
+        del raw[""]["name"], raw[""]["description"]  # the top-level keys
+    assert on == off
 
 
 def test_a_worker_stopped_inside_a_ctypes_callback_prints_no_traceback(capsys):

@@ -59,6 +59,21 @@ def test_the_envelope_is_neither_empty_nor_everything(small):
     assert 1e-4 < share < 0.5, share
 
 
+def test_the_margin_of_one_state_is_the_margin_of_the_array(small):
+    """The one-state margin (energy_read.margin_one, one compiled call for the controller)
+    against the array path, NaN off the grids included, above and below the terminal top."""
+    problem, env, _path, _file = small
+    d = problem.domain
+    rng = np.random.default_rng(4)
+    states = rng.uniform([0.0, d.min_x_ft, -d.max_abs_y_ft, d.min_speed_fps - 20.0, -0.5, -math.pi],
+                         [d.max_altitude_ft, d.max_x_ft, d.max_abs_y_ft, d.max_speed_fps, 0.1, math.pi], (3000, 6))
+    states[:1000, 0] = rng.uniform(0.0, 150.0, 1000)
+    states[1000:1500, 1:3] = rng.uniform(-300.0, 300.0, (500, 2))  # near the box: inside as well as outside
+    one = np.array([env.margin(s) for s in states])
+    assert np.isnan(one).any() and (one > 0.0).any() and (one < 0.0).any()  # every case covered
+    np.testing.assert_allclose(one, env.margin(states), rtol=0, atol=1e-12, equal_nan=True)
+
+
 def test_the_value_lands_in_its_own_model_from_inside(small):
     """From inside states, the march's own model flown with the plan read at every level
     against the plan's worst wind corner lands within every limit."""
@@ -283,8 +298,8 @@ def energy_pilot_rows(small, tmp_path_factory):
 @pytest.mark.xfail(strict=True, reason=(
     "measured on this coarse energy-aware envelope (terminal march below 120 ft, wings level below 20 ft): of these "
     "12 starts the controller lands 9 under sampled winds and 9 under the worst-case wind (of runs 0 to 29: 22 and 23 "
-    "of 30), the misses in x and the sink rate; quickstart.toml lands 24 of 24, careless-pilot-energy.toml 197 of "
-    "200 and 189 under the worst-case wind (README, 'What the envelope does not yet do')"))
+    "of 30), the misses in x and the sink rate; quickstart.toml lands 24 of 24, careless-pilot.toml 197 of "
+    "200 and 188 under the worst-case wind (README, 'What the envelope does not yet do')"))
 @pytest.mark.parametrize("wind", ["sampled", "worst-case"])
 def test_pilot_inside_the_energy_aware_envelope_with_the_controller_lands(energy_pilot_rows, wind):
     assert_every_inside_run_landed(energy_pilot_rows[wind, True], 0.01)
@@ -318,7 +333,7 @@ def test_the_terminal_value_is_stored_below_its_top_and_the_march_above_takes_th
 
 
 def test_the_terminal_reading_knows_the_vehicle_cannot_float_to_the_box(small):
-    """The JSBSim state that motivated testbed.energy_terminal (careless-pilot-energy.toml
+    """The JSBSim state that motivated testbed.energy_terminal (careless-pilot.toml
     run 182): 1.4 ft up, 144 ft short, gamma -3.4 deg, 185 kt, on the centreline. The 4-D
     reading flies its last band at -1 deg, 80 ft of ground, and calls it inside; from the
     state's own gamma the vehicle covers about 24 ft, and the terminal reading calls it
@@ -336,7 +351,7 @@ def test_where_no_pseudo_control_meets_the_limits_the_plan_is_the_hardest_flare(
     """A terminal state from which no pseudo-control meets the touchdown limits (10 ft up,
     -10 deg at 200 kt: 59 ft/s of sink) reads outside, and its plan is the shallowest
     target gamma wings level with no wind corner, not the state's own gamma held (a JSBSim
-    trace, careless-pilot-energy.toml with wings level below 60 ft, run 27, flew that
+    trace, careless-pilot.toml with wings level below 60 ft, run 27, flew that
     into the runway at 28 ft/s: the lead's predicted state was such a state); the
     command there asks for more alpha than holding gamma."""
     from testbed.energy_slow import OUTSIDE, controls

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from testbed.aero import alpha_for_lift_coefficient, coefficients
+from testbed.aero import alpha_for_lift_coefficient, coefficients, coefficients_for_lift
 from testbed.cli import main
 from testbed.closedloop import fly
 from testbed.constraints import TouchdownLimits
@@ -28,6 +28,21 @@ def test_alpha_for_lift_coefficient_inverts_the_table(mach):
     # Beyond the table: clamped to its alpha range.
     assert math.degrees(alpha_for_lift_coefficient(-1.0, mach, v.alpha_bp_deg, v.mach_bp, v.CL)) == -5.0
     assert math.degrees(alpha_for_lift_coefficient(5.0, mach, v.alpha_bp_deg, v.mach_bp, v.CL)) == 25.0
+
+
+@pytest.mark.parametrize("mach", [0.1, 0.2, 0.47, 0.9, 1.2])
+def test_coefficients_for_lift_are_the_coefficients_at_the_inverted_alpha(mach):
+    """The marches' one-pass lookup (C_L and C_D at the clipped alpha that gives a C_L)
+    against the two-step path it replaces, over the whole C_L range and beyond it, with
+    the alpha box clipping on both sides and the Mach cells off the table's ends."""
+    v = VEHICLE
+    for lo_deg, hi_deg in ((0.0, 20.0), (-5.0, 25.0), (3.0, 11.0)):
+        lo, hi = math.radians(lo_deg), math.radians(hi_deg)
+        for cl in np.linspace(-1.0, 2.5, 351):
+            alpha = min(max(alpha_for_lift_coefficient(cl, mach, v.alpha_bp_deg, v.mach_bp, v.CL), lo), hi)
+            want = coefficients(alpha, mach, v.alpha_bp_deg, v.mach_bp, v.CL, v.CD)
+            got = coefficients_for_lift(cl, mach, lo, hi, v.alpha_bp_deg, v.mach_bp, v.CL, v.CD)
+            assert got == pytest.approx(want, rel=1e-12, abs=1e-14)
 
 
 @pytest.mark.parametrize("state0, wind", [
