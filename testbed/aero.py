@@ -56,43 +56,35 @@ def alpha_for_lift_coefficient(cl, mach, alpha_bp_deg, mach_bp, CL):
     the table's alpha segments at this Mach; the table's alpha range clamps the answer
     (a cl beyond the table's maximum gives the alpha of that maximum)."""
     j, fj = segment(mach_bp, mach)
+    return _alpha_deg_for_cl(cl, j, fj, alpha_bp_deg, CL) / DEG_PER_RAD
+
+
+@nb.njit(cache=True)
+def _alpha_deg_for_cl(cl, j, fj, alpha_bp_deg, CL):
+    """alpha_for_lift_coefficient's search, in deg, on the located Mach cell (j, fj)."""
     n = alpha_bp_deg.shape[0]
     best_alpha, best_cl = alpha_bp_deg[0], -1e300
     prev = CL[0, j] + fj * (CL[0, j + 1] - CL[0, j])
     if cl <= prev:
-        return alpha_bp_deg[0] / DEG_PER_RAD
+        return alpha_bp_deg[0]
     for i in range(n - 1):
         nxt = CL[i + 1, j] + fj * (CL[i + 1, j + 1] - CL[i + 1, j])
         if prev <= cl <= nxt and nxt > prev:
-            a = alpha_bp_deg[i] + (cl - prev) / (nxt - prev) * (alpha_bp_deg[i + 1] - alpha_bp_deg[i])
-            return a / DEG_PER_RAD
+            return alpha_bp_deg[i] + (cl - prev) / (nxt - prev) * (alpha_bp_deg[i + 1] - alpha_bp_deg[i])
         if nxt > best_cl:
             best_cl, best_alpha = nxt, alpha_bp_deg[i + 1]
         prev = nxt
-    return best_alpha / DEG_PER_RAD
+    return best_alpha
 
 
 @nb.njit(cache=True)
 def coefficients_for_lift(cl, mach, alpha_lo_rad, alpha_hi_rad, alpha_bp_deg, mach_bp, CL, CD):
     """(C_L, C_D) at the angle of attack alpha_for_lift_coefficient gives for cl, clipped
     to [alpha_lo_rad, alpha_hi_rad]: coefficients(clip(alpha_for_lift_coefficient(...)))
-    in one pass, the Mach cell located once and the alpha cell taken from the search
-    (the energy-aware marches call it eight times per pseudo-control and band)."""
+    in one pass, the Mach cell located once and alpha kept in degrees (the energy-aware
+    marches call it eight times per pseudo-control and band)."""
     j, fj = segment(mach_bp, mach)
-    n = alpha_bp_deg.shape[0]
-    lo_deg, hi_deg = alpha_lo_rad * DEG_PER_RAD, alpha_hi_rad * DEG_PER_RAD
-    prev = CL[0, j] + fj * (CL[0, j + 1] - CL[0, j])
-    alpha_deg = alpha_bp_deg[0]
-    if cl > prev:
-        best_cl = -1e300
-        for i in range(n - 1):
-            nxt = CL[i + 1, j] + fj * (CL[i + 1, j + 1] - CL[i + 1, j])
-            if prev <= cl <= nxt and nxt > prev:
-                alpha_deg = alpha_bp_deg[i] + (cl - prev) / (nxt - prev) * (alpha_bp_deg[i + 1] - alpha_bp_deg[i])
-                break
-            if nxt > best_cl:
-                best_cl, alpha_deg = nxt, alpha_bp_deg[i + 1]
-            prev = nxt
-    alpha_deg = min(max(alpha_deg, lo_deg), hi_deg)
+    alpha_deg = min(max(_alpha_deg_for_cl(cl, j, fj, alpha_bp_deg, CL), alpha_lo_rad * DEG_PER_RAD),
+                    alpha_hi_rad * DEG_PER_RAD)
     i, fi = segment(alpha_bp_deg, alpha_deg)
     return _bilinear(CL, i, fi, j, fj), _bilinear(CD, i, fi, j, fj)
