@@ -116,14 +116,21 @@ class McapRunWriter:
         self._next_row, self._next_event = 0, 0
         for stale in (self.path, self.interrupted_path):
             stale.unlink(missing_ok=True)
-        self._stream = open(self.part_path, "wb")
-        self._writer = _Writer(self._stream, chunk_size)
-        self._channels = {}
-        for topic in _FIELDS:
-            schema = json_schema(topic)
-            schema_id = self._writer.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
-            self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
-        self._writer.add_metadata(METADATA_NAME, _strings(record.metadata))
+        self._stream = None
+        try:
+            self._stream = open(self.part_path, "wb")
+            self._writer = _Writer(self._stream, chunk_size)
+            self._channels = {}
+            for topic in _FIELDS:
+                schema = json_schema(topic)
+                schema_id = self._writer.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
+                self._channels[topic] = self._writer.register_channel(topic, "json", schema_id)
+            self._writer.add_metadata(METADATA_NAME, _strings(record.metadata))
+        except BaseException:  # e.g. a worker's SIGTERM: a log not begun leaves no file, not an empty .part
+            if self._stream is not None:
+                self._stream.close()
+            self.part_path.unlink(missing_ok=True)
+            raise
 
     def __enter__(self):
         return self

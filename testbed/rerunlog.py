@@ -87,10 +87,16 @@ class RerunCampaignLog:
             stale.unlink(missing_ok=True)
         self.runs = []
         self._rec = rr.RecordingStream(application_id="glideback")
-        self._rec.save(self.part_path)
-        self._rec.send_recording_name(self.path.stem)
         self._closed = False
-        self._log_world(float(runway_box_ft), envelope_slice)
+        try:
+            self._rec.save(self.part_path)
+            self._rec.send_recording_name(self.path.stem)
+            self._log_world(float(runway_box_ft), envelope_slice)
+        except BaseException:  # e.g. SIGTERM: a recording not begun leaves no file, not a stub .part
+            self._closed = True
+            self._rec.disconnect()
+            self.part_path.unlink(missing_ok=True)
+            raise
 
     def __enter__(self):
         return self

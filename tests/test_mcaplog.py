@@ -172,6 +172,28 @@ def test_interrupted_writer_leaves_a_finalized_file_under_an_interrupted_name(tm
     assert json.loads(metadata[METADATA_NAME]["run_index"]) == 4
 
 
+class _Stopped(BaseException):
+    """Stands for the Terminated a worker's SIGTERM raises wherever the run happens to be."""
+
+
+def test_a_writer_stopped_while_it_opens_leaves_no_file(tmp_path, monkeypatch):
+    """A SIGTERM between opening the .part and writing its header (a clean-clone CI run
+    caught an empty run-3.mcap.part): no file, rather than one no reader can open."""
+    import testbed.mcaplog as mcaplog
+    opened = mcaplog.json_schema
+
+    def schema_then_stop(topic):
+        if topic == "/wind":
+            raise _Stopped
+        return opened(topic)
+    monkeypatch.setattr(mcaplog, "json_schema", schema_then_stop)
+    path = tmp_path / "run.mcap"
+    path.write_bytes(b"an old, complete run")  # replaced, as by any new run
+    with pytest.raises(_Stopped):
+        McapRunWriter(path, FlightRecord(META))
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_killed_writer_leaves_only_a_part_file_with_the_finished_chunks(tmp_path):
     path = tmp_path / "run.mcap"
     script = (f"import os, sys; sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
