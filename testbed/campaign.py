@@ -43,6 +43,7 @@ variables DASK_DISTRIBUTED__COMM__TLS__...), and are checked before connecting.
 """
 
 import contextlib
+import faulthandler
 import hashlib
 import math
 import os
@@ -313,7 +314,9 @@ def _init_worker(scn, env_path, out_dir, tracks):
     """Process-pool initializer: one thread for numba and OpenMP (set before numba is first
     imported in this process), Ctrl-C left to the parent, SIGTERM finalising the run in
     flight (_worker_sigterm), the envelope loaded once, and this worker's track file (the
-    run it flies) cleared."""
+    run it flies) cleared. A crash (SIGSEGV and the like) prints the worker's Python stack
+    on the campaign's stderr (faulthandler): the pool reports only the signal."""
+    faulthandler.enable()
     os.environ["NUMBA_NUM_THREADS"] = "1"
     os.environ["OMP_NUM_THREADS"] = "1"
     signal.signal(signal.SIGINT, signal.SIG_IGN)

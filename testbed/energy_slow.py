@@ -199,63 +199,140 @@ def worst_corner(v, x1, y1, p1, speed, t_s, wind, axes, bound):
 
 
 @nb.njit(cache=True, parallel=True)
-def glide_band_speed(v_old, xs, ys, psis, axes, ok, v_end, dpsi, t_band, cot, ds, wind, constraint, out, prune):
-    """One band of the march: out[i, j, k, l] = max(constraint, min over admissible
-    (gamma, |mu|) (ok[l, c]) and turn sides of max over wind corners of v_old at the end).
-    Tables per (V node l, control c): v_end ft/s, dpsi rad (|mu|'s turn), t_band s; cot
-    (per control) ft of ground per ft of descent; wind = [wx_lo, wx_hi, wy_lo, wy_hi].
-    prune (exact, the same values): try first the pseudo-control that was best at the
-    previous psi node, stop a control's wind corners once one is no better than the best
-    so far, and stop the search once the best is at or below the constraint (the max with
-    it decides). prune False searches everything, for the benchmark's baseline. The arcs'
-    sines and cosines come from tables (per psi node, per turn) by the angle-sum rule."""
-    n_x, n_y, n_p, n_v = v_old.shape
-    n_c = cot.shape[0]
+def axis_cells(nodes, offset, t_s, w_lo, w_hi, s, lo, step, n, cell_i, cell_f):
+    """(cell_i, cell_f)[i, k, q, a]: the cell of nodes[i] + offset[k, q] + w_a t_s[q] (ft) on
+    a stretched axis (s, lo, step, n as _grid_index), w_0 = w_lo, w_1 = w_hi (ft/s). A band
+    end's x depends on the x node, the psi node k and the candidate q only (y likewise), so
+    the asinh of each lookup is taken here once instead of at every (x, y, psi) node."""
+    n_p, n_q = offset.shape
+    for i in nb.prange(nodes.shape[0]):
+        for k in range(n_p):
+            for q in range(n_q):
+                x1 = nodes[i] + offset[k, q]
+                cell_i[i, k, q, 0], cell_f[i, k, q, 0] = _grid_index(x1 + w_lo * t_s[q], s, lo, step, n)
+                cell_i[i, k, q, 1], cell_f[i, k, q, 1] = _grid_index(x1 + w_hi * t_s[q], s, lo, step, n)
+
+
+def located_ends(nodes_x, nodes_y, dx, dy, t_s, wind, axes):
+    """The x and y cells (axis_cells) of every band end x_i + dx[k, q], y_j + dy[k, q] under
+    the wind box's corners (wind = [wx_lo, wx_hi, wy_lo, wy_hi] ft/s, t_s per candidate)."""
+    shape_x, shape_y = (len(nodes_x),) + dx.shape + (2,), (len(nodes_y),) + dy.shape + (2,)
+    xi, xf = np.empty(shape_x, dtype=np.int64), np.empty(shape_x)
+    yi, yf = np.empty(shape_y, dtype=np.int64), np.empty(shape_y)
+    axis_cells(nodes_x, dx, t_s, wind[0], wind[1], axes[0], axes[1], axes[2], int(axes[3]), xi, xf)
+    axis_cells(nodes_y, dy, t_s, wind[2], wind[3], axes[4], axes[5], axes[6], int(axes[7]), yi, yf)
+    return xi, xf, yi, yf
+
+
+@nb.njit(cache=True)
+def _speed_candidates(psis, l, ok, dpsi, cot, ds, axes):
+    """The admissible (control c, turn side) of V node l in search order (c * 3 + side + 1
+    ascending) and, per psi node k, each one's end offset (dx, dy ft: x_end = x + dx, the
+    arc's sine and cosine by the angle sum, as the march always took them) and psi cell
+    (cells[k, q] = its two nodes, fp the fraction). Returns (c, dx, dy, cells, fp)."""
+    n_c, n_p = cot.shape[0], psis.shape[0]
+    n_q = 0
+    for m in range(3 * n_c):
+        if ok[l, m // 3] and (m % 3 != 1) == (dpsi[l, m // 3] != 0.0):
+            n_q += 1
     sin_p, cos_p = np.sin(psis), np.cos(psis)
-    sin_t, cos_t = np.sin(dpsi), np.cos(dpsi)
+    sin_t, cos_t = np.sin(dpsi[l]), np.cos(dpsi[l])
+    control = np.empty(n_q, dtype=np.int64)
+    dx, dy, fp = np.empty((n_p, n_q)), np.empty((n_p, n_q)), np.empty((n_p, n_q))
+    cells = np.empty((n_p, n_q, 2), dtype=np.int64)
+    q = 0
+    for m in range(3 * n_c):
+        c, side = m // 3, m % 3 - 1
+        turn = dpsi[l, c]
+        if not ok[l, c] or (side != 0) != (turn != 0.0):
+            continue
+        control[q] = c
+        length = cot[c] * ds
+        for k in range(n_p):
+            s0, c0 = sin_p[k], cos_p[k]
+            if side == 0:
+                dx[k, q], dy[k, q] = length * c0, length * s0
+            else:
+                st = side * sin_t[c]
+                r = length / (side * turn)
+                dx[k, q] = r * (s0 * cos_t[c] + c0 * st - s0)
+                dy[k, q] = -(r * (c0 * cos_t[c] - s0 * st - c0))
+            cells[k, q, 0], cells[k, q, 1], fp[k, q] = _periodic_cell(psis[k] + side * turn, axes[8], axes[9],
+                                                                       int(axes[10]))
+        q += 1
+    return control, dx, dy, cells, fp
+
+
+@nb.njit(cache=True)
+def _worst_located(v, xi, xf, yi, yf, k, k1, fp, l, fv, bound):
+    """worst_corner on located cells: x cell (xi[a], xf[a]) and y cell (yi[b], yf[b]) of
+    wind corner (a, b), in worst_corner's corner order and with its stop at `bound`."""
+    worst = -1e300
+    for a in range(2):
+        for b in range(2):
+            val = _quad_cell(v, xi[a], xf[a], yi[b], yf[b], k, k1, fp, l, fv)
+            if val > worst:
+                worst = val
+                if worst >= bound:
+                    return worst
+    return worst
+
+
+@nb.njit(cache=True, parallel=True)
+def _speed_band_node(v_old, l, xi, xf, yi, yf, cells, fp, v_cell, v_frac, constraint, out, prune):
+    """out[:, :, :, l] of glide_band_speed for V node l, its candidates located."""
+    n_x, n_y, n_p = constraint.shape
+    n_q = v_cell.shape[0]
     for i in nb.prange(n_x):
-        first = np.full(n_v, -1, dtype=np.int64)  # per V node: the best (control * 3 + side + 1) last time
+        first = -1  # the best candidate at the previous node
         for j in range(n_y):
             for k in range(n_p):
                 floor = constraint[i, j, k]
                 if floor > 0.0:
-                    for l in range(n_v):
-                        out[i, j, k, l] = v_old[i, j, k, l]
+                    out[i, j, k, l] = v_old[i, j, k, l]
                     continue
-                x0, y0, s0, c0 = xs[i], ys[j], sin_p[k], cos_p[k]
-                for l in range(n_v):
-                    best, best_at = 1e300, -1
-                    for n in range(-1, 3 * n_c):
-                        if n == -1:  # the previous node's best first
-                            if not prune or first[l] < 0:
-                                continue
-                            m = first[l]
-                        else:
-                            m = n
-                            if m == first[l] and prune:
-                                continue
-                        c, side = m // 3, m % 3 - 1
-                        turn = dpsi[l, c]
-                        if not ok[l, c] or (side != 0) != (turn != 0.0):
+                best, best_at = 1e300, -1
+                for n in range(-1, n_q):
+                    if n == -1:  # the previous node's best first
+                        if not prune or first < 0:
                             continue
-                        length = cot[c] * ds
-                        if side == 0:
-                            x1, y1 = x0 + length * c0, y0 + length * s0
-                        else:  # the arc of turn side * dpsi: sin and cos of psi + turn by the angle sum
-                            st = side * sin_t[l, c]
-                            r = length / (side * turn)
-                            x1 = x0 + r * (s0 * cos_t[l, c] + c0 * st - s0)
-                            y1 = y0 - r * (c0 * cos_t[l, c] - s0 * st - c0)
-                        worst, _a, _b = worst_corner(v_old, x1, y1, psis[k] + side * turn, v_end[l, c], t_band[l, c],
-                                                     wind, axes, best if prune else 1e300)
-                        if worst < best:
-                            best, best_at = worst, m
-                            if prune and best <= floor:
-                                break
-                    first[l] = best_at
-                    if best == 1e300:
-                        best = max(OUTSIDE, floor)
-                    out[i, j, k, l] = max(best, floor)
+                        q = first
+                    else:
+                        q = n
+                        if q == first and prune:
+                            continue
+                    worst = _worst_located(v_old, xi[i, k, q], xf[i, k, q], yi[j, k, q], yf[j, k, q], cells[k, q, 0],
+                                           cells[k, q, 1], fp[k, q], v_cell[q], v_frac[q], best if prune else 1e300)
+                    if worst < best:
+                        best, best_at = worst, q
+                        if prune and best <= floor:
+                            break
+                first = best_at
+                if best == 1e300:
+                    best = max(OUTSIDE, floor)
+                out[i, j, k, l] = max(best, floor)
+
+
+def glide_band_speed(v_old, xs, ys, psis, axes, ok, v_end, dpsi, t_band, cot, ds, wind, constraint, out, prune):
+    """One band of the march: out[i, j, k, l] = max(constraint, min over admissible
+    (gamma, |mu|) (ok[l, c]) and turn sides of max over wind corners of v_old at the end).
+    Tables per (V node l, control c): v_end ft/s, dpsi rad (|mu|'s turn), t_band s; cot
+    (per control) ft of ground per ft of descent; ds ft; wind = [wx_lo, wx_hi, wy_lo, wy_hi].
+    prune (exact, the same values): try first the pseudo-control that was best at the
+    previous psi node, stop a control's wind corners once one is no better than the best
+    so far, and stop the search once the best is at or below the constraint (the max with
+    it decides). prune False searches everything, for the benchmark's baseline. One V node
+    at a time: its candidates' end offsets, psi, V, x and y cells are located before the
+    sweep over the (x, y, psi) nodes (the same numbers, in the same order, as locating
+    them at each node)."""
+    for l in range(v_old.shape[3]):
+        control, dx, dy, cells, fp = _speed_candidates(psis, l, ok, dpsi, cot, ds, axes)
+        t_s = np.ascontiguousarray(t_band[l, control])
+        v_cell, v_frac = np.empty(len(control), dtype=np.int64), np.empty(len(control))
+        for q, c in enumerate(control):
+            v_cell[q], v_frac[q] = _grid_index(v_end[l, c], 0.0, axes[11], axes[12], int(axes[13]))
+        xi, xf, yi, yf = located_ends(xs, ys, dx, dy, t_s, wind, axes)
+        _speed_band_node(v_old, l, xi, xf, yi, yf, cells, fp, v_cell, v_frac, constraint, out, prune)
 
 
 def controls():

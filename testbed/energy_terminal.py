@@ -36,7 +36,7 @@ import math
 import numba as nb
 import numpy as np
 
-from testbed.energy_slow import FINAL_BELOW_FT, FINAL_MIN_GAMMA_RAD, OUTSIDE
+from testbed.energy_slow import FINAL_BELOW_FT, FINAL_MIN_GAMMA_RAD, OUTSIDE, located_ends
 from testbed.pointmass import air_at, lift_drag_for_lift_in
 from testbed.rlv_systems import _grid_index, _periodic_cell
 
@@ -232,58 +232,122 @@ def arc_end(x0, y0, s0, c0, length, turn):
 
 
 @nb.njit(cache=True, parallel=True)
-def glide_band(v_old, xs, ys, psis, axes, ok, v_end, g_end, dpsi, t_band, track, wind, constraint, out):
-    """One terminal band: out[i, j, k, l, m] = max(constraint, min over admissible
-    (gamma_c, |mu|) and turn sides of max over wind corners of v_old at the end). Tables per
-    (V node l, gamma node m, control c) from band_tables; wind = [wx_lo, wx_hi, wy_lo,
-    wy_hi]. Exact pruning as energy_slow.glide_band_speed: the previous psi node's best
-    control first, wind corners stopped at the best so far, the search stopped at the
-    constraint; the end V and gamma cells are located once per band."""
-    n_x, n_y, n_p, n_v, n_g = v_old.shape
-    n_c = ok.shape[2]
-    cells_i, cells_f = np.zeros((n_v, n_g, n_c, 2), dtype=np.int64), np.zeros((n_v, n_g, n_c, 2))
-    for l in range(n_v):  # the band's end V and gamma cells, the same at every (x, y, psi) node
-        for m in range(n_g):
-            for c in range(n_c):
-                cells_i[l, m, c, 0], cells_f[l, m, c, 0], cells_i[l, m, c, 1], cells_f[l, m, c, 1] = \
-                    speed_gamma_cell(v_end[l, m, c], g_end[l, m, c], axes)
+def _speed_gamma_slices(v_old, cells_i, cells_f, out):
+    """out[c, i, j, k]: v_old (x, y, psi, V, gamma) at the (x, y, psi) node (i, j, k),
+    bilinear in (V, gamma) at control c's end cell (cells_i[c] = (l, m), cells_f[c] =
+    (fv, fg)): the 3-D field one control's band ends are read in."""
+    n_c, n_x, n_y, n_p = out.shape
     for i in nb.prange(n_x):
-        first = np.full((n_v, n_g), -1, dtype=np.int64)
+        for c in range(n_c):
+            l, fv, m, fg = cells_i[c, 0], cells_f[c, 0], cells_i[c, 1], cells_f[c, 1]
+            for j in range(n_y):
+                for k in range(n_p):
+                    out[c, i, j, k] = _speed_gamma(v_old, i, j, k, l, fv, m, fg)
+
+
+@nb.njit(cache=True)
+def _slice_cell(s, i, fx, j, fy, k, k1, fp):
+    """_quad5_cell on a slice of _speed_gamma_slices: the same terms in the same order (a
+    zero weight adds +0, where _quad5_cell skips the term), so the same value."""
+    gx, gy, gp = 1.0 - fx, 1.0 - fy, 1.0 - fp
+    total = 0.0
+    total += gx * gy * (s[i, j, k] * gp + s[i, j, k1] * fp)
+    total += gx * fy * (s[i, j + 1, k] * gp + s[i, j + 1, k1] * fp)
+    total += fx * gy * (s[i + 1, j, k] * gp + s[i + 1, j, k1] * fp)
+    total += fx * fy * (s[i + 1, j + 1, k] * gp + s[i + 1, j + 1, k1] * fp)
+    return total
+
+
+@nb.njit(cache=True)
+def _worst_slice(s, xi, xf, yi, yf, k, k1, fp, bound):
+    """worst_corner5 on a slice, the x and y cells of the wind corners located (axis_cells)."""
+    worst = -1e300
+    for a in range(2):
+        for b in range(2):
+            val = _slice_cell(s, xi[a], xf[a], yi[b], yf[b], k, k1, fp)
+            if val > worst:
+                worst = val
+                if worst >= bound:
+                    return worst
+    return worst
+
+
+@nb.njit(cache=True)
+def _arcs(psis, turns, lengths, axes, dx, dy, cells, fp):
+    """Per psi node k and candidate q (turn rad, track ft): the end's offset (dx, dy ft,
+    arc_end's numbers) and psi cell (cells[k, q] = its two nodes, fp the fraction)."""
+    for k in range(psis.shape[0]):
+        s0, c0 = math.sin(psis[k]), math.cos(psis[k])
+        for q in range(turns.shape[0]):
+            dx[k, q], dy[k, q] = arc_end(0.0, 0.0, s0, c0, lengths[q], turns[q])
+            cells[k, q, 0], cells[k, q, 1], fp[k, q] = _periodic_cell(psis[k] + turns[q], axes[8], axes[9],
+                                                                       int(axes[10]))
+
+
+@nb.njit(cache=True, parallel=True)
+def _band_node(v_old, l, m, slices, slice_of, xi, xf, yi, yf, cells, fp, constraint, out):
+    """out[:, :, :, l, m] of glide_band for the (V, gamma) node (l, m), its candidates
+    located and read in their slices (slice_of[q])."""
+    n_x, n_y, n_p = constraint.shape
+    n_q = slice_of.shape[0]
+    for i in nb.prange(n_x):
+        first = -1  # the best candidate at the previous node
         for j in range(n_y):
             for k in range(n_p):
                 floor = constraint[i, j, k]
                 if floor > 0.0:
-                    for l in range(n_v):
-                        for m in range(n_g):
-                            out[i, j, k, l, m] = v_old[i, j, k, l, m]
+                    out[i, j, k, l, m] = v_old[i, j, k, l, m]
                     continue
-                x0, y0, p0 = xs[i], ys[j], psis[k]
-                s0, c0 = math.sin(p0), math.cos(p0)
-                for l in range(n_v):
-                    for m in range(n_g):
-                        best, best_at = 1e300, -1
-                        for n in range(-1, 3 * n_c):
-                            if n == -1:
-                                if first[l, m] < 0:
-                                    continue
-                                q = first[l, m]
-                            else:
-                                q = n
-                                if q == first[l, m]:
-                                    continue
-                            c, side = q // 3, q % 3 - 1
-                            turn = dpsi[l, m, c]
-                            if not ok[l, m, c] or (side != 0) != (turn != 0.0):
-                                continue
-                            x1, y1 = arc_end(x0, y0, s0, c0, track[l, m, c], side * turn)
-                            worst, _a, _b = worst_corner5(v_old, x1, y1, p0 + side * turn, cells_i[l, m, c, 0],
-                                                          cells_f[l, m, c, 0], cells_i[l, m, c, 1],
-                                                          cells_f[l, m, c, 1], t_band[l, m, c], wind, axes, best)
-                            if worst < best:
-                                best, best_at = worst, q
-                                if best <= floor:
-                                    break
-                        first[l, m] = best_at
-                        if best == 1e300:
-                            best = max(OUTSIDE, floor)
-                        out[i, j, k, l, m] = max(best, floor)
+                best, best_at = 1e300, -1
+                for n in range(-1, n_q):
+                    if n == -1:
+                        if first < 0:
+                            continue
+                        q = first
+                    else:
+                        q = n
+                        if q == first:
+                            continue
+                    worst = _worst_slice(slices[slice_of[q]], xi[i, k, q], xf[i, k, q], yi[j, k, q], yf[j, k, q],
+                                         cells[k, q, 0], cells[k, q, 1], fp[k, q], best)
+                    if worst < best:
+                        best, best_at = worst, q
+                        if best <= floor:
+                            break
+                first = best_at
+                if best == 1e300:
+                    best = max(OUTSIDE, floor)
+                out[i, j, k, l, m] = max(best, floor)
+
+
+def glide_band(v_old, xs, ys, psis, axes, ok, v_end, g_end, dpsi, t_band, track, wind, constraint, out):
+    """One terminal band: out[i, j, k, l, m] = max(constraint, min over admissible
+    (gamma_c, |mu|) and turn sides of max over wind corners of v_old at the end). Tables per
+    (V node l, gamma node m, control c) from band_tables; wind = [wx_lo, wx_hi, wy_lo,
+    wy_hi] ft/s. Exact pruning as energy_slow.glide_band_speed: the previous psi node's
+    best candidate first, wind corners stopped at the best so far, the search stopped at
+    the constraint. One (V, gamma) node at a time: each control's end field in (x, y, psi)
+    (its V and gamma interpolated once, _speed_gamma_slices) and each candidate's end
+    offsets and cells are found before the sweep over the (x, y, psi) nodes (the same
+    numbers, in the same order, as finding them at each node: the same values)."""
+    n_v, n_g, n_c = ok.shape
+    slices = np.empty((n_c,) + constraint.shape)
+    for l in range(n_v):
+        for m in range(n_g):
+            controls = np.flatnonzero(ok[l, m])
+            candidates = [(n, c, side) for n, c in enumerate(controls) for side in (-1, 0, 1)
+                          if (side != 0) == (dpsi[l, m, c] != 0.0)]  # the search order: c * 3 + side + 1
+            cells_i, cells_f = np.zeros((len(controls), 2), dtype=np.int64), np.zeros((len(controls), 2))
+            for n, c in enumerate(controls):
+                cells_i[n, 0], cells_f[n, 0], cells_i[n, 1], cells_f[n, 1] = speed_gamma_cell(
+                    v_end[l, m, c], g_end[l, m, c], axes)
+            _speed_gamma_slices(v_old, cells_i, cells_f, slices[:len(controls)])
+            slice_of = np.array([n for n, _c, _s in candidates], dtype=np.int64)
+            turns = np.array([side * dpsi[l, m, c] for _n, c, side in candidates])
+            lengths = np.array([track[l, m, c] for _n, c, _s in candidates])
+            t_s = np.array([t_band[l, m, c] for _n, c, _s in candidates])
+            dx, dy = np.empty((len(psis), len(candidates))), np.empty((len(psis), len(candidates)))
+            cells, fp = np.empty((len(psis), len(candidates), 2), dtype=np.int64), np.empty(dx.shape)
+            _arcs(psis, turns, lengths, axes, dx, dy, cells, fp)
+            xi, xf, yi, yf = located_ends(xs, ys, dx, dy, t_s, wind, axes)
+            _band_node(v_old, l, m, slices, slice_of, xi, xf, yi, yf, cells, fp, constraint, out)

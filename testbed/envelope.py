@@ -446,6 +446,11 @@ class Envelope:
         tmp.replace(path)
 
 
+def _is_text_array(name):
+    """Whether the file's array `name` is one of the strings (JSON metadata, content hashes)."""
+    return name in ("meta", "content_hash") or name.endswith(("__metadata", "__content_hash"))
+
+
 def _hash_arrays(arrays):
     h = hashlib.sha256()
     for name in sorted(arrays):
@@ -488,9 +493,13 @@ def load(path):
         meta = json.loads(str(data["meta"]))
         if meta.get("format") != FORMAT_VERSION:
             raise ValueError(f"format {meta.get('format')!r}, expected {FORMAT_VERSION}")
-        complex_arrays = sorted(k for k, a in data.items() if a.dtype.kind == "c")
-        if complex_arrays:  # numpy would drop the imaginary part with only a warning
-            raise ValueError(f"array {complex_arrays[0]} is complex ({data[complex_arrays[0]].dtype}), expected real numbers")
+        # every array but the JSON and hash strings holds real numbers: numpy would drop a
+        # complex array's imaginary part with only a warning, and a text array would reach
+        # the numba kernels as a typing error at the first query
+        for name, a in sorted(data.items()):
+            if not _is_text_array(name) and a.dtype.kind not in "biuf":
+                kind = "complex" if a.dtype.kind == "c" else "not numbers"
+                raise ValueError(f"array {name} is {kind} ({a.dtype}), expected real numbers")
         sixd = _value_function(data, "sixd") if "sixd__values" in data else None
         terminal = _value_function(data, "terminal") if "terminal__values" in data else None
         return Envelope(_value_function(data, "fast"), _value_function(data, "slow"), sixd, meta, terminal)

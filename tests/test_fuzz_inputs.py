@@ -292,16 +292,20 @@ def test_envelope_files_with_edited_arrays(tmp_path, tiny_envelope, data, rehash
     check(path, use_envelope)
 
 
-def test_an_envelope_with_a_complex_array_is_refused(tmp_path, tiny_envelope):
-    """A complex array, even with a matching content hash, is an error naming it (numpy
-    would cast it to real with only a ComplexWarning, found by the fuzz test above)."""
+@pytest.mark.parametrize("name, dtype, says", [("fast__grid_lo", "<c16", r"is complex \(complex128\)"),
+                                               ("fast__grid_lo", "<U3", r"is not numbers \(<U3\)"),
+                                               ("slow__values", "<U3", r"is not numbers \(<U3\)")])
+def test_an_envelope_with_an_array_of_other_than_real_numbers_is_refused(tmp_path, tiny_envelope, name, dtype, says):
+    """A complex or text array, even with a matching content hash, is an error naming it
+    (numpy would cast a complex one to real with only a ComplexWarning; a text grid reached
+    the first query as a numba typing error; both found by the fuzz test above)."""
     _raw, arrays = tiny_envelope
     arrays = dict(arrays)
-    arrays["fast__grid_lo"] = arrays["fast__grid_lo"].astype("<c16")
+    arrays[name] = arrays[name].astype(dtype)
     arrays["content_hash"] = np.array(envelope._hash_arrays(arrays))
-    path = tmp_path / "complex.npz"
+    path = tmp_path / "edited.npz"
     np.savez(path, **arrays)
-    with pytest.raises(InputError, match=r"complex.npz: .*array fast__grid_lo is complex \(complex128\), expected real"):
+    with pytest.raises(InputError, match=rf"edited.npz: .*array {name} {says}, expected real numbers"):
         envelope.load(path)
 
 
