@@ -248,7 +248,8 @@ def _speed_gamma_slices(v_old, cells_i, cells_f, out):
 @nb.njit(cache=True)
 def _slice_cell(s, i, fx, j, fy, k, k1, fp):
     """_quad5_cell on a slice of _speed_gamma_slices: the same terms in the same order (a
-    zero weight adds +0, where _quad5_cell skips the term), so the same value."""
+    zero weight adds a zero to the sum of finite values, where _quad5_cell skips the
+    term), so the same value."""
     gx, gy, gp = 1.0 - fx, 1.0 - fy, 1.0 - fp
     total = 0.0
     total += gx * gy * (s[i, j, k] * gp + s[i, j, k1] * fp)
