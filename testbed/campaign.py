@@ -74,6 +74,7 @@ RUNS_DIR = "runs"
 IN_FLIGHT_PER_WORKER = 2  # runs queued per worker: enough to keep it busy, few to cancel
 EXIT_CLUSTER_LOST = 75  # sysexits' EX_TEMPFAIL: try again later (with --resume)
 CLUSTER_POLL_S = 2.0  # a Dask campaign looks at its cluster this often while no run finishes
+RESULT_FETCH_S = 30.0  # a finished Dask run's result not fetched in this time was lost with its worker
 RERUN_RUNS_PER_FILE = 500  # runs per file of the rerun recording (see _Recording)
 STOP_GRACE_S = 2.0  # a worker told to stop between runs leaves within this (see _worker_sigterm)
 REAP_AFTER_S = STOP_GRACE_S + 3.0  # a worker sent SIGTERM still there after this is killed (_Pool._reap)
@@ -656,7 +657,15 @@ def _fly_dask(address, security, scn, env, env_path, out_dir, todo, finished, pr
                     pending.discard(future)
                     k = runs.pop(future)
                     try:
-                        result = future.result()
+                        result = future.result(timeout=RESULT_FETCH_S)
+                    except TimeoutError:
+                        # finished, then lost with the worker that held it (killed by a later run)
+                        # before we fetched it: Dask waits to recompute it, perhaps for ever (a
+                        # clean-clone CI run hung here 600 s); not the run's failure, so flown again
+                        future.cancel()
+                        progress(f"run {k}: its result was lost with its Dask worker; submitted again")
+                        pending.add(submit(k))
+                        continue
                     except (KilledWorker, CancelledError) as exc:
                         losses.setdefault(k, []).append("".join(traceback.format_exception_only(exc)).strip())
                         if len(losses[k]) < MAX_ATTEMPTS:
