@@ -22,19 +22,21 @@ the rate with the loop over axes unrolled (``NDIM`` is a compile-time constant).
 loop is branch-free over contiguous memory and LLVM vectorises it. Each thread allocates its
 scratch once per call; nothing per point.
 
-``stage`` is a template: ``stage_kernel`` binds HBLOCK and ABLOCK (the system's block
+``stage_blocks`` is a template: ``stage_kernel`` binds HBLOCK and ABLOCK (the system's block
 Hamiltonian and dissipation), NDIM, DERIV (the scheme kernel for the value dtype) and HALF (its
-half-width).
+half-width). The compiled kernel releases the GIL, and the solver runs even ranges of blocks
+(``block_ranges``) in as many threads: a numba ``prange`` wrapper around it would compile the
+whole kernel again inside its parallel region, about doubling the compile time of every
+(system, scheme, dtype).
 """
 
-import numba as nb
 import numpy as np
 
 from reach.boundary_conditions import block_rows, last_rows, outer_rows
 from reach.finite_differences import upwind
 from reach.specialize import specialize
 
-HAM = DISS = NDIM = DERIV = HALF = BLOCKS = HBLOCK = ABLOCK = None  # bound per specialisation
+HAM = DISS = NDIM = DERIV = HALF = HBLOCK = ABLOCK = None  # bound per specialisation
 BLOCK_NODES = 256  # the solver's block size: a few full SIMD iterations per loop, the scratch in L1
 
 
@@ -53,15 +55,18 @@ def pointwise_dissipation(idx, count, n, xs, params, out):
             out[k, i] = DISS(xs_t[i], params, k)
 
 
-@nb.njit(cache=True)
-def block_shape(shape, target):
-    """(blocks per plane, lines per block): the lines of the last axis are taken in blocks of
-    consecutive lines along the axis before it (the whole line when the grid is 1-D), about
-    ``target`` nodes per block, split evenly."""
-    n = shape[shape.size - 1]
-    n_mid = shape[shape.size - 2] if shape.size > 1 else 1
+def block_ranges(shape, target, parts):
+    """The stage's blocks split into ``parts`` even ranges: ([(first, stop), ...], blocks per
+    plane, lines per block). The lines of the last axis are taken in blocks of consecutive
+    lines along the axis before it (the whole line when the grid is 1-D), about ``target``
+    nodes per block, split evenly; empty ranges are left out."""
+    n = int(shape[-1])
+    n_mid = int(shape[-2]) if len(shape) > 1 else 1
     per_plane = (n_mid + max(1, target // n) - 1) // max(1, target // n)
-    return per_plane, (n_mid + per_plane - 1) // per_plane
+    lines = (n_mid + per_plane - 1) // per_plane
+    nblocks = int(np.prod(shape[:-2], dtype=np.int64)) * per_plane
+    ranges = [(t * nblocks // parts, (t + 1) * nblocks // parts) for t in range(parts)]
+    return [r for r in ranges if r[1] > r[0]], per_plane, lines
 
 
 def stage_blocks(first, stop, v, u0, out, a, b, c, shape, strides, periodic, lo, dx, local, alpha_global, tube,
@@ -145,19 +150,6 @@ def stage_blocks(first, stop, v, u0, out, a, b, c, shape, strides, periodic, lo,
     return bound
 
 
-def stage(v, u0, out, a, b, c, shape, strides, periodic, lo, dx, local, alpha_global, tube, params, nthreads,
-          block_nodes):
-    """Split the blocks of about ``block_nodes`` nodes evenly over ``nthreads`` threads (``BLOCKS`` =
-    stage_blocks); the result does not depend on the block size."""
-    per_plane, lines = block_shape(shape, block_nodes)
-    nblocks = v.size // (shape[shape.size - 1] * (shape[shape.size - 2] if shape.size > 1 else 1)) * per_plane
-    bounds = np.zeros(nthreads)
-    for t in nb.prange(nthreads):
-        bounds[t] = BLOCKS(t * nblocks // nthreads, (t + 1) * nblocks // nthreads, v, u0, out, a, b, c, shape,
-                           strides, periodic, lo, dx, local, alpha_global, tube, params, per_plane, lines)
-    return bounds.max()
-
-
 def global_alpha(shape, lo, dx, params, out):
     """Per-axis maximum over the grid nodes of the system's dissipation bound (for Lax-Friedrichs)."""
     x = np.empty(NDIM)
@@ -180,15 +172,15 @@ _OPTIONS = dict(error_model="numpy", fastmath={"contract"})
 
 
 def stage_kernel(system, scheme_name, dtype):
-    """The compiled stage kernel for this system's functions, this scheme and this value dtype."""
+    """The compiled stage_blocks for this system's functions, this scheme and this value dtype
+    (called without the GIL, from one thread per block range)."""
     scheme = upwind.SCHEMES[scheme_name]
     pointwise = dict(HAM=system.hamiltonian, DISS=system.dissipation, NDIM=system.ndim)
     hblock = system.block_hamiltonian or specialize(pointwise_hamiltonian, pointwise, inline="always", **_OPTIONS)
     ablock = system.block_dissipation or specialize(pointwise_dissipation, pointwise, inline="always", **_OPTIONS)
     bindings = dict(HBLOCK=hblock, ABLOCK=ablock, NDIM=system.ndim, DERIV=upwind.kernel(scheme_name, dtype),
                     HALF=scheme.half_width)
-    blocks = specialize(stage_blocks, bindings, **_OPTIONS)
-    return specialize(stage, dict(BLOCKS=blocks), parallel=True, **_OPTIONS)
+    return specialize(stage_blocks, bindings, nogil=True, **_OPTIONS)
 
 
 def global_alpha_kernel(system):

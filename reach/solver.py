@@ -12,6 +12,7 @@ time slices (``times=``) are outputs on top of that.
 """
 
 import time as _time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 
 import numba as nb
@@ -146,17 +147,38 @@ def _grid_array(grid, array, ftype, name, copy):
     return out
 
 
+_POOL = {}  # numba's thread count -> the threads that run all block ranges but the caller's
+
+
+def _stage_pool(threads):
+    """The process's pool of `threads` - 1 stage threads (idle between solves, like numba's own)."""
+    if threads not in _POOL:
+        _POOL[threads] = ThreadPoolExecutor(max(1, threads - 1), thread_name_prefix="reach-stage")
+    return _POOL[threads]
+
+
 def _bind_stage(system, grid, settings, tube):
-    """The stage kernel with the grid, system and formulation arguments bound: stage(v, u0, out, a, b, c)."""
+    """The stage with the grid, system and formulation arguments bound: stage(v, u0, out, a, b,
+    c) -> CFL bound, the blocks split evenly over numba's thread count (NUMBA_NUM_THREADS) of
+    threads, this one among them."""
+    threads = nb.get_num_threads()
+    pool = _stage_pool(threads)
     kernel = numerical_hamiltonian.stage_kernel(system, settings.scheme, np.dtype(settings.dtype).type)
     local = settings.dissipation == "llf"
     alpha = np.zeros(grid.ndim)
     if not local:
         numerical_hamiltonian.global_alpha_kernel(system)(grid.shape_array, grid.lo, grid.spacing, system.params, alpha)
+    ranges, per_plane, lines = numerical_hamiltonian.block_ranges(grid.shape, numerical_hamiltonian.BLOCK_NODES,
+                                                                  threads)
     fixed = (grid.shape_array, grid.strides_array, grid.periodic_array, grid.lo, grid.spacing, local, alpha, tube,
-             system.params, nb.get_num_threads(), numerical_hamiltonian.BLOCK_NODES)
+             system.params, per_plane, lines)
+    (first, stop), others = ranges[0], ranges[1:]
 
     def stage(v, u0, out, a, b, c):
-        return kernel(v, u0, out, a, b, c, *fixed)
+        running = [pool.submit(kernel, lo, hi, v, u0, out, a, b, c, *fixed) for lo, hi in others]
+        bound = kernel(first, stop, v, u0, out, a, b, c, *fixed)
+        for future in running:
+            bound = max(bound, future.result())
+        return bound
 
     return stage

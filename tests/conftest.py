@@ -34,6 +34,22 @@ runs = 4
 """
 
 
+# The test files that take longest (their fixtures included; `--durations` in pyproject's
+# addopts prints the figures), run first: pytest-xdist hands out whole files in collection
+# order (--dist loadfile --no-loadscope-reorder), and a long file started last would hold
+# one core while the other idles. test_energy_slow.py comes after test_campaign.py: it
+# needs the energy march's kernels that test_quickstart.py compiles (numba's cache on disk),
+# and the campaign's few of them. The rest keep their order.
+SLOWEST_FIRST = ("test_quickstart.py", "test_campaign.py", "test_energy_slow.py", "test_reach_ndim.py",
+                 "test_reach_analytic.py", "test_reach_air3d.py", "test_fuzz_inputs.py", "test_rlv_systems.py",
+                 "test_safety.py", "test_envelope.py", "test_reach_solver.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
+
 @pytest.fixture(scope="session")
 def coarse(tmp_path_factory):
     """(scenario path, Scenario, Problem, Envelope, envelope file) of the coarse scenario."""

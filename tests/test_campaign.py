@@ -427,7 +427,7 @@ def test_a_run_that_loses_its_dask_worker_twice_is_an_error_row(setup, cache, mo
     lines = []
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         result = run_campaign(path, out, scheduler=cluster.scheduler_address, report=False, progress=lines.append)
-    assert (result.stored, result.interrupted) == (RUNS, False)
+    assert (result.stored, result.interrupted) == (RUNS, False), (result, lines)
     tries = dask.config.get("distributed.scheduler.allowed-failures") + 1  # Dask's own, per submission
     assert len(set(_kills(out, 5))) == 2 * tries
     assert "run 5: its Dask worker was lost (KilledWorker); submitted again" in lines

@@ -63,10 +63,13 @@ def test_four_dimensional_translation_with_a_periodic_axis():
 
 
 def _stage(system, grid, values, block_nodes, scheme):
+    """The stage's rates with blocks of about `block_nodes` nodes, in the two ranges of two threads."""
     kernel = numerical_hamiltonian.stage_kernel(system, scheme, np.float64)
     out = np.empty_like(values)
-    bound = kernel(values, values, out, 0.0, 0.0, 1.0, grid.shape_array, grid.strides_array, grid.periodic_array,
-                   grid.lo, grid.spacing, True, np.zeros(grid.ndim), False, system.params, 2, block_nodes)
+    ranges, per_plane, lines = numerical_hamiltonian.block_ranges(grid.shape, block_nodes, 2)
+    bound = max(kernel(first, stop, values, values, out, 0.0, 0.0, 1.0, grid.shape_array, grid.strides_array,
+                       grid.periodic_array, grid.lo, grid.spacing, True, np.zeros(grid.ndim), False, system.params,
+                       per_plane, lines) for first, stop in ranges)
     return out, bound
 
 

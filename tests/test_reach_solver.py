@@ -3,10 +3,12 @@ dissipation variants, memory bound and input checks."""
 
 import tracemalloc
 
+import numba as nb
 import numpy as np
 import pytest
 
 import reach
+from reach import numerical_hamiltonian
 from reach.systems import DoubleIntegrator, RigidMotion2D
 from reach.systems.rigid_motion import rotate_disk, translate_disk
 
@@ -60,6 +62,26 @@ def _dint(n=61):
     g = reach.Grid([-1.5, -2.5], [1.5, 2.5], (n, n))
     x, v = g.mesh()
     return g, g.broadcast(1 - np.abs(x))
+
+
+def test_the_solve_on_several_threads_is_the_solve_on_one_bit_for_bit():
+    """The stage's block ranges run in numba's thread count of threads; each block is computed
+    the same whichever thread takes it."""
+    threads = nb.config.NUMBA_NUM_THREADS
+    if threads < 2:
+        pytest.skip("one thread on this machine: nothing to compare")
+    g, v0, _exact, system = _translation_setup(81)
+    assert len(numerical_hamiltonian.block_ranges(g.shape, numerical_hamiltonian.BLOCK_NODES, threads)[0]) == threads
+    before = nb.get_num_threads()
+    try:
+        nb.set_num_threads(1)
+        alone = reach.solve(system, g, v0, 0.5, formulation="brs")
+        nb.set_num_threads(threads)
+        shared = reach.solve(system, g, v0, 0.5, formulation="brs")
+    finally:
+        nb.set_num_threads(before)
+    assert alone.metadata["steps"] == shared.metadata["steps"] > 5
+    assert np.array_equal(alone.values, shared.values)
 
 
 def test_convergence_mode_stops_and_reports_the_time():
