@@ -652,6 +652,8 @@ def _fly_dask(address, security, scn, env, env_path, out_dir, todo, finished, pr
                     done, _ = dask_wait(list(pending), timeout=CLUSTER_POLL_S, return_when="FIRST_COMPLETED")
                 except TimeoutError:
                     done = ()
+                except CancelledError:  # Dask's wait raises when one is cancelled (e.g. a scheduler reconnect)
+                    done = [future for future in pending if future.status != "pending"]
                 watch.check(bool(done))
                 for future in done:
                     pending.discard(future)
@@ -669,7 +671,8 @@ def _fly_dask(address, security, scn, env, env_path, out_dir, todo, finished, pr
                     except (KilledWorker, CancelledError) as exc:
                         losses.setdefault(k, []).append("".join(traceback.format_exception_only(exc)).strip())
                         if len(losses[k]) < MAX_ATTEMPTS:
-                            progress(f"run {k}: its Dask worker was lost ({type(exc).__name__}); submitted again")
+                            lost = "worker was lost" if isinstance(exc, KilledWorker) else "task was cancelled"
+                            progress(f"run {k}: its Dask {lost} ({type(exc).__name__}); submitted again")
                             pending.add(submit(k))
                             continue
                         result = (_lost_row(scn, env, k, _death_story(k, losses[k], "Dask")), None)

@@ -438,6 +438,29 @@ def test_a_run_that_loses_its_dask_worker_twice_is_an_error_row(setup, cache, mo
     assert got[5]["traceback"].count("KilledWorker") == 2
 
 
+def test_a_dask_run_cancelled_on_the_cluster_is_flown_again(setup, cache):
+    """A run's task cancelled on the cluster (as a scheduler reconnect cancels every task of
+    the client; Dask's wait then raises) is submitted again, and the rows are the serial ones."""
+    from distributed import Future, LocalCluster, default_client
+    path, root, rows, _ = setup
+    out, lines, cancelled = root / "dask-cancelled", [], []
+
+    def progress(line):
+        lines.append(line)
+        if line.startswith("[") and " 3/" in line and not cancelled:
+            client = default_client()
+            key = next(k for k, state in client.futures.items()
+                       if str(k).startswith("_dask_fly") and state.status == "pending")
+            cancelled.append(key)
+            client.cancel([Future(key, client)])
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        result = run_campaign(path, out, scheduler=cluster.scheduler_address, report=False, progress=progress)
+    assert (result.stored, result.interrupted) == (RUNS, False), (result, lines)
+    assert len(cancelled) == 1 and sum("its Dask task was cancelled" in line for line in lines) == 1, lines
+    assert _flight_rows(out) == rows
+
+
 def test_a_dask_cluster_left_without_workers_stops_the_campaign(setup, cache, tmp_path):
     """The cluster's last worker leaves after 3 runs and none comes back: the campaign stops
     after [cluster] no_workers_timeout_s with those runs kept (exit status 75 on the command
