@@ -224,6 +224,13 @@ def located_ends(nodes_x, nodes_y, dx, dy, t_s, wind, axes):
     return xi, xf, yi, yf
 
 
+@nb.njit(cache=True, inline="always")
+def _admissible(ok, dpsi, l, c, side):
+    """Control c of V node l flown to this turn side (-1, 0, +1): admissible, and straight
+    exactly when it does not turn."""
+    return ok[l, c] and (side != 0) == (dpsi[l, c] != 0.0)
+
+
 @nb.njit(cache=True)
 def _speed_candidates(psis, l, ok, dpsi, cot, ds, axes):
     """The admissible (control c, turn side) of V node l in search order (c * 3 + side + 1
@@ -233,7 +240,7 @@ def _speed_candidates(psis, l, ok, dpsi, cot, ds, axes):
     n_c, n_p = cot.shape[0], psis.shape[0]
     n_q = 0
     for m in range(3 * n_c):
-        if ok[l, m // 3] and (m % 3 != 1) == (dpsi[l, m // 3] != 0.0):
+        if _admissible(ok, dpsi, l, m // 3, m % 3 - 1):
             n_q += 1
     sin_p, cos_p = np.sin(psis), np.cos(psis)
     sin_t, cos_t = np.sin(dpsi[l]), np.cos(dpsi[l])
@@ -244,7 +251,7 @@ def _speed_candidates(psis, l, ok, dpsi, cot, ds, axes):
     for m in range(3 * n_c):
         c, side = m // 3, m % 3 - 1
         turn = dpsi[l, c]
-        if not ok[l, c] or (side != 0) != (turn != 0.0):
+        if not _admissible(ok, dpsi, l, c, side):
             continue
         control[q] = c
         length = cot[c] * ds
