@@ -37,14 +37,15 @@ runs = 4
 # The test files that take longest (their fixtures included; `--durations` in pyproject's
 # addopts prints the figures), run first: pytest-xdist hands out whole files in collection
 # order (--dist loadfile --no-loadscope-reorder), two to each worker to begin with, and a
-# long file started last would hold one core while the other idles. test_atmosphere.py (a
-# second of work) is third so that the worker of test_quickstart.py (a third of the
-# suite's test time) takes no other long file at the start, and test_energy_slow.py goes to the
-# other worker, after test_campaign.py: by then test_quickstart.py has compiled the energy
-# march's kernels into numba's cache, which it loads. The rest keep their order.
-SLOWEST_FIRST = ("test_quickstart.py", "test_campaign.py", "test_atmosphere.py", "test_energy_slow.py",
-                 "test_reach_ndim.py", "test_reach_analytic.py", "test_reach_air3d.py", "test_fuzz_inputs.py",
-                 "test_rlv_systems.py", "test_safety.py", "test_envelope.py", "test_reach_solver.py")
+# long file started last would hold one core while the other idles. test_energy_slow.py is
+# third, so the worker of test_quickstart.py runs it next and loads the energy march's
+# kernels that test_quickstart.py compiled (numba's cache on disk), while the other worker
+# runs test_campaign.py. (test_energy_slow.py on the other worker instead measured 460 s
+# against 400 s, on a machine whose speed varies by more than that difference between runs.)
+# The rest keep their order.
+SLOWEST_FIRST = ("test_quickstart.py", "test_campaign.py", "test_energy_slow.py", "test_reach_ndim.py",
+                 "test_reach_analytic.py", "test_reach_air3d.py", "test_fuzz_inputs.py", "test_rlv_systems.py",
+                 "test_safety.py", "test_envelope.py", "test_reach_solver.py")
 
 
 def pytest_collection_modifyitems(items):
