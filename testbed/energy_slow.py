@@ -271,13 +271,17 @@ def _speed_candidates(psis, l, ok, dpsi, cot, ds, axes):
 
 
 @nb.njit(cache=True)
-def _worst_located(v, xi, xf, yi, yf, k, k1, fp, l, fv, bound):
-    """worst_corner on located cells: x cell (xi[a], xf[a]) and y cell (yi[b], yf[b]) of
-    wind corner (a, b), in worst_corner's corner order and with its stop at `bound`."""
+def _worst_located(v, xi0, xi1, xf0, xf1, yi0, yi1, yf0, yf1, k, k1, fp, l, fv, bound):
+    """worst_corner on located cells: x cell (xi_a, xf_a) and y cell (yi_b, yf_b) of wind
+    corner (a, b), in worst_corner's corner order and with its stop at `bound`. Scalars,
+    not views of the located arrays: a view made per candidate in the sweep took about a
+    third of its time."""
     worst = -1e300
     for a in range(2):
+        i, fx = (xi1, xf1) if a else (xi0, xf0)
         for b in range(2):
-            val = _quad_cell(v, xi[a], xf[a], yi[b], yf[b], k, k1, fp, l, fv)
+            j, fy = (yi1, yf1) if b else (yi0, yf0)
+            val = _quad_cell(v, i, fx, j, fy, k, k1, fp, l, fv)
             if val > worst:
                 worst = val
                 if worst >= bound:
@@ -308,8 +312,10 @@ def _speed_band_node(v_old, l, xi, xf, yi, yf, cells, fp, v_cell, v_frac, constr
                         q = n
                         if q == first and prune:
                             continue
-                    worst = _worst_located(v_old, xi[i, k, q], xf[i, k, q], yi[j, k, q], yf[j, k, q], cells[k, q, 0],
-                                           cells[k, q, 1], fp[k, q], v_cell[q], v_frac[q], best if prune else 1e300)
+                    worst = _worst_located(v_old, xi[i, k, q, 0], xi[i, k, q, 1], xf[i, k, q, 0], xf[i, k, q, 1],
+                                           yi[j, k, q, 0], yi[j, k, q, 1], yf[j, k, q, 0], yf[j, k, q, 1],
+                                           cells[k, q, 0], cells[k, q, 1], fp[k, q], v_cell[q], v_frac[q],
+                                           best if prune else 1e300)
                     if worst < best:
                         best, best_at = worst, q
                         if prune and best <= floor:

@@ -246,26 +246,29 @@ def _speed_gamma_slices(v_old, cells_i, cells_f, out):
 
 
 @nb.njit(cache=True)
-def _slice_cell(s, i, fx, j, fy, k, k1, fp):
-    """_quad5_cell on a slice of _speed_gamma_slices: the same terms in the same order (a
-    zero weight adds a zero to the sum of finite values, where _quad5_cell skips the
-    term), so the same value."""
+def _slice_cell(s, c, i, fx, j, fy, k, k1, fp):
+    """_quad5_cell on slice c of _speed_gamma_slices (s[c]): the same terms in the same
+    order (a zero weight adds a zero to the sum of finite values, where _quad5_cell skips
+    the term), so the same value."""
     gx, gy, gp = 1.0 - fx, 1.0 - fy, 1.0 - fp
     total = 0.0
-    total += gx * gy * (s[i, j, k] * gp + s[i, j, k1] * fp)
-    total += gx * fy * (s[i, j + 1, k] * gp + s[i, j + 1, k1] * fp)
-    total += fx * gy * (s[i + 1, j, k] * gp + s[i + 1, j, k1] * fp)
-    total += fx * fy * (s[i + 1, j + 1, k] * gp + s[i + 1, j + 1, k1] * fp)
+    total += gx * gy * (s[c, i, j, k] * gp + s[c, i, j, k1] * fp)
+    total += gx * fy * (s[c, i, j + 1, k] * gp + s[c, i, j + 1, k1] * fp)
+    total += fx * gy * (s[c, i + 1, j, k] * gp + s[c, i + 1, j, k1] * fp)
+    total += fx * fy * (s[c, i + 1, j + 1, k] * gp + s[c, i + 1, j + 1, k1] * fp)
     return total
 
 
 @nb.njit(cache=True)
-def _worst_slice(s, xi, xf, yi, yf, k, k1, fp, bound):
-    """worst_corner5 on a slice, the x and y cells of the wind corners located (axis_cells)."""
+def _worst_slice(s, c, xi0, xi1, xf0, xf1, yi0, yi1, yf0, yf1, k, k1, fp, bound):
+    """worst_corner5 on slice c, the x and y cells of the wind corners located (axis_cells);
+    scalars and the slice's index, not views (energy_slow._worst_located)."""
     worst = -1e300
     for a in range(2):
+        i, fx = (xi1, xf1) if a else (xi0, xf0)
         for b in range(2):
-            val = _slice_cell(s, xi[a], xf[a], yi[b], yf[b], k, k1, fp)
+            j, fy = (yi1, yf1) if b else (yi0, yf0)
+            val = _slice_cell(s, c, i, fx, j, fy, k, k1, fp)
             if val > worst:
                 worst = val
                 if worst >= bound:
@@ -309,8 +312,9 @@ def _band_node(v_old, l, m, slices, slice_of, xi, xf, yi, yf, cells, fp, constra
                         q = n
                         if q == first:
                             continue
-                    worst = _worst_slice(slices[slice_of[q]], xi[i, k, q], xf[i, k, q], yi[j, k, q], yf[j, k, q],
-                                         cells[k, q, 0], cells[k, q, 1], fp[k, q], best)
+                    worst = _worst_slice(slices, slice_of[q], xi[i, k, q, 0], xi[i, k, q, 1], xf[i, k, q, 0],
+                                         xf[i, k, q, 1], yi[j, k, q, 0], yi[j, k, q, 1], yf[j, k, q, 0],
+                                         yf[j, k, q, 1], cells[k, q, 0], cells[k, q, 1], fp[k, q], best)
                     if worst < best:
                         best, best_at = worst, q
                         if best <= floor:
