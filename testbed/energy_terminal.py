@@ -36,7 +36,7 @@ import math
 import numba as nb
 import numpy as np
 
-from testbed.energy_slow import FINAL_BELOW_FT, FINAL_MIN_GAMMA_RAD, OUTSIDE, located_ends
+from testbed.energy_slow import FINAL_BELOW_FT, FINAL_MIN_GAMMA_RAD, OUTSIDE, _admissible, located_ends
 from testbed.pointmass import air_at, lift_drag_for_lift_in
 from testbed.rlv_systems import _grid_index, _periodic_cell
 
@@ -341,7 +341,7 @@ def glide_band(v_old, xs, ys, psis, axes, ok, v_end, g_end, dpsi, t_band, track,
         for m in range(n_g):
             controls = np.flatnonzero(ok[l, m])
             candidates = [(n, c, side) for n, c in enumerate(controls) for side in (-1, 0, 1)
-                          if (side != 0) == (dpsi[l, m, c] != 0.0)]  # the search order: c * 3 + side + 1
+                          if _admissible(ok[l], dpsi[l], m, c, side)]  # the search order: c * 3 + side + 1
             cells_i, cells_f = np.zeros((len(controls), 2), dtype=np.int64), np.zeros((len(controls), 2))
             for n, c in enumerate(controls):
                 cells_i[n, 0], cells_f[n, 0], cells_i[n, 1], cells_f[n, 1] = speed_gamma_cell(
