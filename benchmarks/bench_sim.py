@@ -86,7 +86,7 @@ def closed_loop_case(args):
     JSBSim's own run(), and right after, under the same load, one raw JSBSim flight
     (bench_steps) for that repeat's fraction of raw; then one more, untimed pass with
     SafetyController.decide wrapped in a clock, for the share of the wall time inside the
-    controller's decisions. The envelope comes from the cache ($GLIDEBACK_CACHE)."""
+    controller's decisions and the median decision of these flights. The envelope comes from the cache ($GLIDEBACK_CACHE)."""
     import dataclasses
     import tempfile
 
@@ -109,7 +109,8 @@ def closed_loop_case(args):
             inside.append(sum(r["jsbsim_s"] for r in rows) / wall)
             raws.append(bench_steps(args.steps, 1, raw=True))
             outcomes = [r["outcome"] for r in rows]
-        controller_share = _controller_share(lambda: [fly_run(scn, k, out, env, path) for k in range(args.runs)])
+        controller_share, decision_us = _controller_share(lambda: [fly_run(scn, k, out, env, path)
+                                                                   for k in range(args.runs)])
     fraction = statistics.median(c / r for c, r in zip(rates, raws))
     return {"case": "closed-loop", "scenario": scn.name, "runs_per_repeat": args.runs, "outcomes": outcomes,
             "sim_rate_hz": raw["sim"]["rate_hz"], "guidance_rate_hz": raw["guidance"]["rate_hz"],
@@ -118,27 +119,29 @@ def closed_loop_case(args):
             "closed_loop_fraction_of_raw": round(fraction, 3),
             "closed_loop_wall_fraction_in_jsbsim": round(statistics.median(inside), 3),
             "closed_loop_wall_fraction_in_controller": round(controller_share, 3),
+            "closed_loop_decision_us": round(decision_us, 2),
             "repeats": args.repeats, "statistic": "median"}
 
 
 def _controller_share(fly):
-    """Share of the wall time of fly() (a list of results rows) spent in SafetyController.decide."""
+    """(share of the wall time of fly() (a list of results rows) spent in
+    SafetyController.decide, the median decision in us): the decisions the flights make."""
     from testbed.safety import SafetyController
 
-    decide, spent = SafetyController.decide, [0.0]
+    decide, spent = SafetyController.decide, []
 
     def timed(self, *args):
         t0 = time.perf_counter()
         try:
             return decide(self, *args)
         finally:
-            spent[0] += time.perf_counter() - t0
+            spent.append(time.perf_counter() - t0)
     SafetyController.decide = timed
     try:
         rows = fly()
     finally:
         SafetyController.decide = decide
-    return spent[0] / sum(r["wall_s"] for r in rows)
+    return sum(spent) / sum(r["wall_s"] for r in rows), statistics.median(spent) * 1e6
 
 
 def controller_case(args):

@@ -37,7 +37,7 @@ PLAN_TIE_GAMMA_WEIGHT = 3.0
 
 @nb.njit(cache=True)
 def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits, wind_altitude_ft, wind_bounds,
-         constraint_box, t_values, t_levels_ft, t_axes, out, bank_now=math.nan):
+         constraint_box, t_values, t_levels_ft, t_axes, out, bank_now=math.nan, stop_below=-math.inf):
     """The slow value at state (h, x, y, V, gamma, psi): the march's own step from the
     highest stored level below h (exact between levels). values (n_h, nx, ny, npsi, nV);
     limits = [alpha_lo, alpha_hi, V_min, V_max, max_sink, wings level below (ft)];
@@ -50,7 +50,14 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     and the worst wind corner (W_x, W_y ft/s) of the best pseudo-control; given the
     vehicle's actual bank bank_now (rad), of the pseudo-control within PLAN_TIE of the best
     nearest its bank and its flight-path angle state[4] (_choose). Returns (value, on
-    grid): the best value, whichever plan; OUTSIDE where no pseudo-control can fly."""
+    grid): the best value, whichever plan; OUTSIDE where no pseudo-control can fly.
+
+    stop_below: the reading stops at the first pseudo-control that proves the value below
+    it, returning that pseudo-control's value (an upper bound of the value, below
+    stop_below) and out all NaN (no plan); the controller asks only "is the margin above
+    the threshold?" of the states it does not fly to (SafetyController). Whether the value
+    is below stop_below is exact either way; the value itself is exact when the reading
+    did not stop (out finite), always with the default -inf."""
     h, x0, y0, v0, psi0 = state[0], state[1], state[2], state[3], state[5]
     n = levels_ft.shape[0]
     cons = -min(min((x0 - constraint_box[0]) / constraint_box[3], (constraint_box[1] - x0) / constraint_box[3]),
@@ -63,7 +70,7 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     out[0], out[1], out[2], out[3] = state[4], 0.0, 0.0, 0.0
     if t_levels_ft.shape[0] > 1 and h <= t_levels_ft[t_levels_ft.shape[0] - 1] + 1e-9:
         value = read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits, wind_altitude_ft,
-                              wind_bounds, out, bank_now)
+                              wind_bounds, out, bank_now, stop_below if cons < stop_below else -math.inf)
         return max(value, cons), on
     zero = 0
     while zero + 1 < n and levels_ft[zero] < -1e-6:
@@ -82,6 +89,7 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     n_t = t_levels_ft.shape[0]
     # the band above the terminal top arrives with its held gamma: read there at that gamma
     junction = n_t > 1 and abs(levels_ft[k] - t_levels_ft[n_t - 1]) < 1e-6
+    stop = stop_below if cons < stop_below else -math.inf  # the domain term alone may keep the value above it
     for c in range(gammas.shape[0]):
         good, ve, dp, tt = band_flight(pm, air, h, drop, v0, gammas[c], mus[c], limits[0], limits[1], limits[2],
                                        limits[3], k == zero, limits[4], limits[5])
@@ -107,6 +115,9 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
                     break
                 n_cand = _record(cand, n_cand, worst, gammas[c], side * mus[c], wind[a], wind[2 + b])
                 best = min(best, worst)
+                if best < stop:
+                    out[0], out[1], out[2], out[3] = math.nan, math.nan, math.nan, math.nan
+                    return max(best, cons), on
     if best == 1e300:
         return max(OUTSIDE, cons), on
     _choose(cand, n_cand, best, tie, bank_now, state[4], out)
@@ -152,17 +163,18 @@ def _choose(cand, n_cand, best, tie, bank_now, gamma_now, out):
 
 @nb.njit(cache=True)
 def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits, wind_altitude_ft, wind_bounds, out,
-                  bank_now):
+                  bank_now, stop_below):
     """The terminal value (testbed.energy_terminal) at state, h at most the terminal top:
     the terminal march's step from the stored level below h, from the state's own gamma
     (clamped to the gamma axis: steeper than it is OUTSIDE, the plan still the best pull-up
-    from the axis end); out and bank_now as read's. Where no pseudo-control meets the
+    from the axis end); out, bank_now and stop_below as read's. Where no pseudo-control meets the
     limits the plan is the shallowest target gamma wings level (out[2:] zero): the hardest
     flare, what limits the damage of a touchdown that is already too steep or too short,
     rather than the state's own gamma held. The domain constraint is the caller's."""
     h, x0, y0, v0, psi0 = state[0], state[1], state[2], state[3], state[5]
     gamma0 = on_gamma_axis(state[4], t_axes)
     steep = state[4] < t_axes[14] - 1e-9
+    stop = -math.inf if steep else stop_below  # a steep state's value is at least OUTSIDE
     if h <= 1e-9:
         value = quad5(t_values[0], x0, y0, psi0, v0, gamma0, t_axes)
         return max(value, OUTSIDE) if steep else value
@@ -190,6 +202,9 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
             if worst < best + tie:
                 n_cand = _record(cand, n_cand, worst, gammas[c], side * mus[c], wind[a], wind[2 + b])
                 best = min(best, worst)
+                if best < stop:
+                    out[0], out[1], out[2], out[3] = math.nan, math.nan, math.nan, math.nan
+                    return best
     if best == 1e300:  # no pseudo-control meets the limits: the plan is the hardest flare
         out[0], out[1], out[2], out[3] = gammas.max(), 0.0, 0.0, 0.0
         return OUTSIDE
@@ -205,24 +220,33 @@ def reads(states, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limi
     plan = np.empty(4)
     for i in range(states.shape[0]):
         value, on = read(states[i], values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits,
-                         wind_altitude_ft, wind_bounds, constraint_box, t_values, t_levels_ft, t_axes, plan)
+                         wind_altitude_ft, wind_bounds, constraint_box, t_values, t_levels_ft, t_axes, plan, math.nan,
+                         -math.inf)
         res[i] = -value if on else np.nan
     return res
 
 
 @nb.njit(cache=True)
-def margin_one(state, fast_sign, energy, work, out):
+def margin_one(state, fast_sign, energy, work, out, above):
     """Envelope.margin at one state for an energy-aware envelope, compiled in one call:
     min(fast margin, flare limit, slow margin), NaN off the grids. energy: the arguments
     of read after state, up to out (envelope.energy_read_args; their pm, alpha max and
     sink limit are the flare limit's); work: float64 scratch of at least 6; out (4)
-    receives the slow reading's plan, as read's."""
+    receives the slow reading's plan, as read's. above: -inf for the margin itself; else
+    only whether the margin is above it is exact (Envelope.margin_exceeds): the slow
+    reading stops once it proves so (read's stop_below), and is skipped where the fast
+    margin or the flare limit already is not above it (out is then all NaN)."""
     x, grad, fmaps = work[0:3], work[3:6], energy[5]
     x[0], x[1], x[2] = stretch(state[0], fmaps[0], 0.0), state[3], stretch(state[4], fmaps[1], fmaps[2])
     vf, on_fast = lookup(energy[4], x, grad)
+    limits = energy[8]
+    fast = min(fast_sign * vf, flare_margin(state, energy[3], limits[1], limits[4]))
+    if above > -math.inf and on_fast and not fast > above:
+        out[0], out[1], out[2], out[3] = math.nan, math.nan, math.nan, math.nan
+        return fast
     vs, on_slow = read(state, energy[0], energy[1], energy[2], energy[3], energy[4], energy[5], energy[6],
-                       energy[7], energy[8], energy[9], energy[10], energy[11], energy[12], energy[13], energy[14], out)
+                       energy[7], energy[8], energy[9], energy[10], energy[11], energy[12], energy[13], energy[14], out,
+                       math.nan, -above if above > -math.inf else -math.inf)
     if not (on_fast and on_slow):
         return math.nan
-    limits = energy[8]
-    return min(fast_sign * vf, flare_margin(state, energy[3], limits[1], limits[4]), -vs)
+    return min(fast, -vs)

@@ -387,7 +387,7 @@ class Envelope:
         if self._speed_axis:
             from testbed import energy_read
             if s.ndim == 1:  # one compiled call: the controller's present margin
-                return energy_read.margin_one(s, self._fast_sign, self._energy_args, self._work, self._plan)
+                return energy_read.margin_one(s, self._fast_sign, self._energy_args, self._work, self._plan, -math.inf)
             states = np.ascontiguousarray(np.atleast_2d(s), dtype=np.float64)
             fast = self._fast_sign * self.fast.value(self.grid_state(states, gamma=True)[:, [0, 3, 4]])
             fast = np.minimum(fast, queries.flare_margins(states, *self._flare))
@@ -420,6 +420,19 @@ class Envelope:
         else:
             slow = self._slow_sign * self.slow.value(self.grid_state(s)[:, [0, 1, 2, 5]])
         return np.minimum(fast, slow)
+
+    def margin_exceeds(self, state, threshold, source="decomposition"):
+        """Whether one state's margin is above `threshold` (False off the grids): the same
+        answer as margin(state) > threshold, with less work on an energy-aware envelope,
+        whose slow reading stops at the first pseudo-control that proves it (the safety
+        controller's look-ahead needs no more)."""
+        if self._speed_axis and source != "6d":
+            from testbed import energy_read
+            s = np.asarray(state, dtype=np.float64)
+            threshold = float(threshold)
+            return bool(energy_read.margin_one(s, self._fast_sign, self._energy_args, self._work, self._plan,
+                                               threshold) > threshold)
+        return bool(self.margin(state, source) > threshold)
 
     def inside(self, state, margin=0.0, source="decomposition"):
         """Whether the state(s) lie inside with at least `margin` to spare (False off the grids)."""

@@ -47,9 +47,14 @@ are {V <= 0} with the control minimising V, the paper's {V >= 0} with it maximis
 mean +/- wind_bound_sigmas sigma, linear in altitude) that most reduces the margin: the
 corner of the box against the slow (or 6D) value's x and y costates.
 
-Speed: the systems and every array are built once in the constructor; a decision is one
-call of a compiled function (stretch maps, value and gradient lookups, both optimal
-controls and the combination), with no numpy allocation on the Python side.
+Speed: the systems and every array are built once in the constructor; an evaluation is
+one call of a compiled function (stretch maps, value and gradient lookups, both optimal
+controls and the combination), with no numpy allocation on the Python side. With the
+lead, a decision evaluates the present margin in full (it is logged) and asks of the
+predicted and look-ahead states only whether their margin is above the threshold
+(Policy.margin_exceeds, Envelope.margin_exceeds: on an energy-aware envelope the reading
+stops at the first pseudo-control that proves it); the predicted state's command is
+evaluated only where the controller flies.
 """
 
 import math
@@ -137,7 +142,7 @@ def _decomposition(state, fast_vf, slow_vf, fast_params, slow_params, pm, maps, 
 
 
 @nb.njit(cache=True)
-def _decomposition_speed(state, fast_vf, fast_params, pm, maps, energy, work, plan, bank_now):
+def _decomposition_speed(state, fast_vf, fast_params, pm, maps, energy, work, plan, bank_now, above):
     """(alpha rad, bank rad, margin, fast margin, slow margin) of the combination rule for
     an energy-aware slow value (testbed.energy_slow): as _decomposition for the flare and
     fast parts; where the slow margin binds, its plan (gamma*, signed bank mu*) is flown
@@ -146,16 +151,23 @@ def _decomposition_speed(state, fast_vf, fast_params, pm, maps, energy, work, pl
     takes a second or more to roll to mu*, and a lift sized for mu* while still banked
     steeper sinks (JSBSim traces: 40 deg of bank left at 25 ft, the touchdown sink 28
     ft/s). plan (4) receives the slow reading's plan and worst wind corner. energy: the
-    arguments of energy_slow.read after state, up to out."""
+    arguments of energy_slow.read after state, up to out. above: -inf for the whole
+    evaluation; else, where the fast and flare margins are above it, the slow reading may
+    stop once it proves the margin above it too (energy_read.read's stop_below): then
+    plan is all NaN and the result (NaN, NaN, a lower bound of the margin above `above`,
+    m_f, a lower bound of m_s)."""
     xf, gf, uf = work[0:3], work[3:6], work[14:16]
     xf[0], xf[1], xf[2] = stretch(state[0], maps[5], 0.0), state[3], stretch(state[4], maps[3], maps[4])
     vf, on_fast = lookup(fast_vf, xf, gf)
-    vs, on_slow = energy_read(state, energy[0], energy[1], energy[2], energy[3], energy[4], energy[5], energy[6],
-                              energy[7], energy[8], energy[9], energy[10], energy[11], energy[12], energy[13],
-                              energy[14], plan, bank_now)
-    m_f, m_s = -vf, -vs
     alpha_lo, alpha_hi = fast_params[4][0], fast_params[4][fast_params[4].shape[0] - 1]
     m_flare = flare_margin(state, pm, alpha_hi, energy[8][4])
+    stop = -above if above > -math.inf and on_fast and min(-vf, m_flare) > above else -math.inf
+    vs, on_slow = energy_read(state, energy[0], energy[1], energy[2], energy[3], energy[4], energy[5], energy[6],
+                              energy[7], energy[8], energy[9], energy[10], energy[11], energy[12], energy[13],
+                              energy[14], plan, bank_now, stop)
+    m_f, m_s = -vf, -vs
+    if plan[0] != plan[0]:  # the reading stopped: the margin is proven above `above`, no plan
+        return math.nan, math.nan, (min(m_f, m_flare, m_s) if on_slow else np.nan), m_f, m_s
     if m_flare < m_f:
         m_f = m_flare
         if m_flare <= m_s:
@@ -218,6 +230,7 @@ class Policy:
             raise ValueError("source '6d' needs an envelope with a 6D value function (envelope spec sixd_grid)")
         self.source = source
         self._last_key, self._last = None, None
+        self._speed_axis = False
         d = problem.domain
         pm = problem.point_mass()
         stretch = envelope.meta.get("stretch", {})
@@ -262,17 +275,21 @@ class Policy:
         else:
             self._slow_read = (False, np.zeros(1), np.zeros(1), np.zeros((4, 1)), 0.0)
 
+    @staticmethod
+    def _key(state6, bank_now):
+        return (float(state6[0]), float(state6[1]), float(state6[2]), float(state6[3]), float(state6[4]),
+                float(state6[5]), float(bank_now) if bank_now == bank_now else None)  # NaN != NaN
+
     def _run(self, state6, bank_now=math.nan):
         """Evaluate at state6 unless it is the state evaluated last (the work buffer then
         still holds its grid point and gradient): the flight loop asks for the worst wind
         and the command at the same state, and a decision is the costly part. bank_now: the
         vehicle's actual bank (rad), for the energy-aware plan's lift (NaN: unknown)."""
-        key = (float(state6[0]), float(state6[1]), float(state6[2]), float(state6[3]), float(state6[4]),
-               float(state6[5]), float(bank_now) if bank_now == bank_now else None)  # NaN != NaN
+        key = self._key(state6, bank_now)
         if key != self._last_key:
             if self.source != "6d" and self._speed_axis:
                 self._last = _decomposition_speed(state6, self._fast_vf, self._fast.params, self._pm, self._maps,
-                                                  self._energy, self._work, self._plan, float(bank_now))
+                                                  self._energy, self._work, self._plan, float(bank_now), -math.inf)
             elif self.source == "6d":
                 self._last = _sixd(state6, self._vf, self._pm, self._alphas, self._maps, self._consts, self._work)
             else:
@@ -285,6 +302,32 @@ class Policy:
         """(alpha rad, bank rad, margin) at one state (h, x, y, V, gamma, psi); margin NaN
         off the grids. bank_now: the vehicle's actual bank (rad), if known (_decomposition_speed)."""
         return self._run(state6, bank_now)[:3]
+
+    def present_margin(self, state6):
+        """Envelope.margin(state6) for an energy-aware envelope (the same value: min of the
+        fast, flare and slow margins), from the evaluation worst_wind(state6) makes: the
+        worst-case wind mode asks for both at every guidance step, one reading instead of
+        two. None for the other envelopes (their margin is the Envelope's own query)."""
+        if self.source == "6d" or not self._speed_axis:
+            return None
+        return self._run(state6)[2]
+
+    def margin_exceeds(self, state6, threshold, bank_now=math.nan):
+        """Whether evaluate(state6, bank_now)'s margin is above `threshold` (False off the
+        grids), with less work on an energy-aware envelope: its slow reading stops at the
+        first pseudo-control that proves it (the controller needs no command there while
+        it does not intervene). A reading that did not stop is the whole evaluation, kept
+        for the evaluate() at the same state that follows when the controller takes over."""
+        if self.source == "6d" or not self._speed_axis:
+            return self.evaluate(state6, bank_now)[2] > threshold
+        key = self._key(state6, bank_now)
+        if key == self._last_key:
+            return self._last[2] > threshold
+        result = _decomposition_speed(state6, self._fast_vf, self._fast.params, self._pm, self._maps, self._energy,
+                                      self._work, self._plan, float(bank_now), float(threshold))
+        if self._plan[0] == self._plan[0]:
+            self._last, self._last_key = result, key
+        return result[2] > threshold
 
     def parts(self, state6):
         """Decomposition only: (alpha, bank, margin, fast margin, slow margin)."""
@@ -311,11 +354,6 @@ def optimal_command(envelope, problem, state6, source="decomposition"):
 
 
 LOOK_AHEAD_STEP_S = 0.5  # RK4 step of the nominal look-ahead (s)
-
-
-def _lower(a, b):
-    """min(a, b), NaN if either is NaN (an unknown margin is not trusted)."""
-    return math.nan if a != a or b != b else min(a, b)
 
 
 class SafetyController:
@@ -361,39 +399,46 @@ class SafetyController:
         (W_x, W_y), for the lead (class docstring)."""
         s = self._state
         s[0], s[1], s[2], s[3], s[4], s[5] = state6
+        # the threshold that applies now: taking over below margin, handing back above
+        # margin + hysteresis; the controller flies (or goes on flying) unless the margin
+        # is above it (NaN, an unknown value, is not trusted)
+        threshold = self.margin + (self.hysteresis if self.intervening else 0.0)
         if self.lead_s > 0.0 and attitude is not None:
-            margin = self._envelope.margin(s, self._source)  # the present margin alone (the Policy's, 7 us)
+            margin = self.policy.present_margin(s)  # the present margin, logged
+            if margin is None:
+                margin = self._envelope.margin(s, self._source)
             ahead = rk4_step(self.policy._pm, s, attitude[0], attitude[1], wind_fps[0], wind_fps[1], self.lead_s)
-            alpha, bank, margin_ahead = self.policy.evaluate(ahead, attitude[1])
-            if not ahead[0] > 0.0:  # predicted below the runway: no plan there, fly the present's
-                alpha, bank, _m = self.policy.evaluate(s, attitude[1])
-            switch = _lower(margin, margin_ahead)
-            # the look-ahead can only lower switch: read it only where it can change the
-            # decision (switch above the threshold that applies now; NaN already takes over)
-            if self.look_ahead_s > 0.0 and switch > self.margin + (self.hysteresis if self.intervening else 0.0):
-                switch = _lower(switch, self._nominal_margin(ahead, nominal_alpha_rad, nominal_bank_rad, wind_fps))
+            # every test below only asks "above the threshold?", and runs only where the
+            # ones before it passed: the margin at the predicted state, then the look-ahead
+            # (it can only lower the margin); the command is evaluated only if it flies
+            clear = (margin > threshold and self.policy.margin_exceeds(ahead, threshold, attitude[1])
+                     and (self.look_ahead_s <= 0.0
+                          or self._nominal_clear(ahead, nominal_alpha_rad, nominal_bank_rad, wind_fps, threshold)))
+            if not clear:
+                # predicted below the runway: no plan there, fly the present's
+                alpha, bank, _m = self.policy.evaluate(ahead if ahead[0] > 0.0 else s, attitude[1])
         else:
             alpha, bank, margin = self.policy.evaluate(s)
-            switch = margin
-        if self.intervening:
-            if switch > self.margin + self.hysteresis:
-                self.intervening = False
-                self.interventions[-1] = (self.interventions[-1][0], t_s)
-        elif not switch > self.margin:  # also NaN: unknown value, not trusted
+            clear = margin > threshold
+        if self.intervening and clear:
+            self.intervening = False
+            self.interventions[-1] = (self.interventions[-1][0], t_s)
+        elif not self.intervening and not clear:
             self.intervening = True
             self.interventions.append((t_s, None))
         if self.intervening:
             return alpha, bank, True, margin
         return nominal_alpha_rad, nominal_bank_rad, False, margin
 
-    def _nominal_margin(self, state, alpha_rad, bank_rad, wind_fps):
-        """The margin where the nominal command held for look_ahead_s from state takes the
-        point mass (NaN off the grids, below the runway among them)."""
+    def _nominal_clear(self, state, alpha_rad, bank_rad, wind_fps, threshold):
+        """Whether the margin is above threshold where the nominal command held for
+        look_ahead_s from state takes the point mass (False off the grids, below the runway
+        among them)."""
         steps = max(1, math.ceil(self.look_ahead_s / LOOK_AHEAD_STEP_S - 1e-9))
         for _ in range(steps):
             state = rk4_step(self.policy._pm, state, alpha_rad, bank_rad, wind_fps[0], wind_fps[1],
                              self.look_ahead_s / steps)
-        return self._envelope.margin(state, self._source)
+        return self._envelope.margin_exceeds(state, threshold, self._source)
 
     def worst_wind(self, state6):
         """(W_x, W_y) ft/s inside the envelope's wind bound at h, minimising the margin."""

@@ -74,6 +74,100 @@ def test_the_margin_of_one_state_is_the_margin_of_the_array(small):
     np.testing.assert_allclose(one, env.margin(states), rtol=0, atol=1e-12, equal_nan=True)
 
 
+def _random_states(problem, n, seed):
+    """States over the whole domain, a third below 150 ft (the terminal march) and some
+    near the box, off the V axis among them."""
+    d = problem.domain
+    rng = np.random.default_rng(seed)
+    states = rng.uniform([0.0, d.min_x_ft, -d.max_abs_y_ft, d.min_speed_fps - 20.0, -0.5, -math.pi],
+                         [d.max_altitude_ft, d.max_x_ft, d.max_abs_y_ft, d.max_speed_fps, 0.1, math.pi], (n, 6))
+    states[: n // 3, 0] = rng.uniform(0.0, 150.0, n // 3)
+    states[n // 3: n // 2, 1:3] = rng.uniform(-300.0, 300.0, (n // 2 - n // 3, 2))
+    return states
+
+
+def _same(a, b):
+    """Tuples of numbers equal element by element, NaN equal to NaN."""
+    return np.array_equal(np.array(a, dtype=float), np.array(b, dtype=float), equal_nan=True)
+
+
+def test_the_margin_above_a_threshold_is_decided_as_the_margin_itself(small):
+    """Envelope.margin_exceeds and Policy.margin_exceeds (readings that stop at the first
+    pseudo-control proving the margin above a threshold: the controller's tests of its
+    predicted and look-ahead states) answer margin > threshold exactly, at fixed
+    thresholds and at each state's own margin and the float just below it; a stopped
+    reading leaves no plan behind for the evaluation at the same state that follows."""
+    from testbed.safety import Policy
+    problem, env, _path, _file = small
+    states = _random_states(problem, 900, 6)
+    policy, reference = Policy(env, problem), Policy(env, problem)
+    rng = np.random.default_rng(7)
+    stopped = 0
+    for s in states:
+        bank = float(rng.uniform(-1.0, 1.0))
+        margin = env.margin(s)
+        full = reference.evaluate(s, bank)
+        assert _same([full[2], policy.present_margin(s)], [margin, margin])  # the controller's present margin
+        thresholds = [-0.3, 0.0, 0.05]
+        if math.isfinite(margin):
+            thresholds += [margin, np.nextafter(margin, -math.inf)]
+        for threshold in thresholds:
+            assert env.margin_exceeds(s, threshold) == (margin > threshold), (s, threshold, margin)
+            stopped += bool(np.isnan(env._plan).all())
+            assert policy.margin_exceeds(s, threshold, bank) == (full[2] > threshold), (s, threshold, full)
+            assert _same(policy.evaluate(s, bank), full), (s, threshold)
+            policy.evaluate(states[0], math.nan)  # another state: the next test reads afresh
+    assert stopped > len(states)  # the readings did stop (else this tests nothing)
+
+
+def test_the_controllers_decisions_are_those_of_its_margins(small):
+    """SafetyController.decide with the lead and the look-ahead against the rule written out
+    on whole evaluations: take over unless the present margin, the margin at the predicted
+    state and the look-ahead's are all above the threshold (margin, margin + hysteresis
+    while intervening), and fly the predicted state's command (the present's once the
+    prediction is below the runway). Over a sequence of states inside (a steady glide
+    command) and outside (random commands), so that it takes over and hands back. This
+    coarse envelope is shallow (margins up to about 0.02): threshold 0, hysteresis 0.005."""
+    from testbed.pointmass import rk4_step
+    from testbed.safety import Policy, SafetyController
+    problem, env, _path, _file = small
+    controller = SafetyController(env, problem, 0.0, 0.005, lead_s=0.6, look_ahead_s=3.0)
+    policy = Policy(env, problem)
+    pm = problem.point_mass()
+    rng = np.random.default_rng(8)
+    pool = rng.uniform([800.0, -10000.0, -300.0, 190 * FPS_PER_KT, math.radians(-12.0), -0.09],
+                       [1800.0, -4000.0, 300.0, 230 * FPS_PER_KT, math.radians(-6.0), 0.09], (3000, 6))
+    margins = env.margin(pool)
+    inside, outside = pool[margins > 0.0], pool[~(margins > 0.0)]
+    assert len(inside) >= 20, len(inside)
+    intervening, flips, cleared = False, 0, 0
+    for k in range(400):
+        if rng.uniform() < 0.6:
+            s, attitude = inside[rng.integers(len(inside))], (0.06, 0.0)
+            nominal = attitude
+        else:
+            s, attitude = outside[rng.integers(len(outside))], (float(rng.uniform(0.0, 0.3)), float(rng.uniform(-0.8, 0.8)))
+            nominal = (float(rng.uniform(0.0, 0.35)), float(rng.uniform(-1.0, 1.0)))
+        wind = (5.0, -3.0)
+        threshold = 0.005 if intervening else 0.0
+        ahead = rk4_step(pm, s, attitude[0], attitude[1], wind[0], wind[1], 0.6)
+        look = ahead
+        for _ in range(6):
+            look = rk4_step(pm, look, nominal[0], nominal[1], wind[0], wind[1], 0.5)
+        margin = env.margin(s)
+        alpha, bank, margin_ahead = policy.evaluate(ahead, attitude[1])
+        if not ahead[0] > 0.0:
+            alpha, bank, _m = policy.evaluate(s, attitude[1])
+        clear = margin > threshold and margin_ahead > threshold and env.margin(look) > threshold
+        flips += intervening == clear
+        cleared += clear
+        intervening = not clear
+        expected = (alpha, bank, True, margin) if intervening else (*nominal, False, margin)
+        got = controller.decide(0.1 * k, s, *nominal, attitude, wind)
+        assert _same(got, expected), (k, s, got, expected)
+    assert flips >= 20 and 20 <= cleared <= 380, (flips, cleared)
+
+
 def test_the_value_lands_in_its_own_model_from_inside(small):
     """From inside states, the march's own model flown with the plan read at every level
     against the plan's worst wind corner lands within every limit."""
