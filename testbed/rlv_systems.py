@@ -28,7 +28,6 @@ import math
 
 import numba as nb
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from reach.dynamics import System
 from testbed.aero import coefficients
@@ -512,6 +511,7 @@ def turn_side_vertices(v, gamma, turn):
     points = np.column_stack([v * np.sin(gamma), v * np.cos(gamma), turn])
     if len(points) < 5:
         return np.arange(len(points))
+    from scipy.spatial import ConvexHull, QhullError  # here: scipy.spatial is 0.35 s of every process's start
     scale = np.abs(points).max(axis=0)  # a positive scaling keeps the normals' signs; Qhull likes unit ranges
     try:
         hull = ConvexHull(points / np.where(scale > 0.0, scale, 1.0))
@@ -525,6 +525,7 @@ def hull_indices(points):
     when the set is degenerate (fewer than 5 points, or flat)."""
     if len(points) < 5:
         return np.arange(len(points))
+    from scipy.spatial import ConvexHull, QhullError
     try:
         return np.sort(ConvexHull(points).vertices)
     except QhullError:

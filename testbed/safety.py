@@ -160,14 +160,14 @@ def _decomposition_speed(state, fast_vf, fast_params, pm, maps, energy, work, pl
     xf[0], xf[1], xf[2] = stretch(state[0], maps[5], 0.0), state[3], stretch(state[4], maps[3], maps[4])
     vf, on_fast = lookup(fast_vf, xf, gf)
     alpha_lo, alpha_hi = fast_params[4][0], fast_params[4][fast_params[4].shape[0] - 1]
-    m_flare = flare_margin(state, pm, alpha_hi, energy[8][4])
+    m_flare = flare_margin(state, energy[3], energy[8][1], energy[8][4])  # Envelope.margin's flare limit
     stop = -above if above > -math.inf and on_fast and min(-vf, m_flare) > above else -math.inf
     vs, on_slow = energy_read(state, energy[0], energy[1], energy[2], energy[3], energy[4], energy[5], energy[6],
                               energy[7], energy[8], energy[9], energy[10], energy[11], energy[12], energy[13],
                               energy[14], plan, bank_now, stop)
     m_f, m_s = -vf, -vs
-    if plan[0] != plan[0]:  # the reading stopped: the margin is proven above `above`, no plan
-        return math.nan, math.nan, (min(m_f, m_flare, m_s) if on_slow else np.nan), m_f, m_s
+    if stop > -math.inf and plan[0] != plan[0]:  # the reading stopped: the margin is proven above `above`
+        return math.nan, math.nan, (min(m_f, m_flare, m_s) if on_fast and on_slow else np.nan), m_f, m_s
     if m_flare < m_f:
         m_f = m_flare
         if m_flare <= m_s:
@@ -303,14 +303,14 @@ class Policy:
         off the grids. bank_now: the vehicle's actual bank (rad), if known (_decomposition_speed)."""
         return self._run(state6, bank_now)[:3]
 
-    def present_margin(self, state6):
+    def evaluated_margin(self, state6):
         """Envelope.margin(state6) for an energy-aware envelope (the same value: min of the
-        fast, flare and slow margins), from the evaluation worst_wind(state6) makes: the
-        worst-case wind mode asks for both at every guidance step, one reading instead of
-        two. None for the other envelopes (their margin is the Envelope's own query)."""
-        if self.source == "6d" or not self._speed_axis:
+        fast, flare and slow margins) if the last evaluation was worst_wind's at state6 (the
+        worst-case wind mode asks for both at every guidance step: one reading instead of
+        two), else None (Envelope.margin is then the cheaper query)."""
+        if self.source == "6d" or not self._speed_axis or self._key(state6, math.nan) != self._last_key:
             return None
-        return self._run(state6)[2]
+        return self._last[2]
 
     def margin_exceeds(self, state6, threshold, bank_now=math.nan):
         """Whether evaluate(state6, bank_now)'s margin is above `threshold` (False off the
@@ -325,8 +325,8 @@ class Policy:
             return self._last[2] > threshold
         result = _decomposition_speed(state6, self._fast_vf, self._fast.params, self._pm, self._maps, self._energy,
                                       self._work, self._plan, float(bank_now), float(threshold))
-        if self._plan[0] == self._plan[0]:
-            self._last, self._last_key = result, key
+        # a stopped reading leaves no plan in the buffers worst_wind reads: nothing cached
+        self._last, self._last_key = (result, key) if self._plan[0] == self._plan[0] else (None, None)
         return result[2] > threshold
 
     def parts(self, state6):
@@ -404,7 +404,7 @@ class SafetyController:
         # is above it (NaN, an unknown value, is not trusted)
         threshold = self.margin + (self.hysteresis if self.intervening else 0.0)
         if self.lead_s > 0.0 and attitude is not None:
-            margin = self.policy.present_margin(s)  # the present margin, logged
+            margin = self.policy.evaluated_margin(s)  # the present margin, logged
             if margin is None:
                 margin = self._envelope.margin(s, self._source)
             ahead = rk4_step(self.policy._pm, s, attitude[0], attitude[1], wind_fps[0], wind_fps[1], self.lead_s)

@@ -96,28 +96,34 @@ def test_the_margin_above_a_threshold_is_decided_as_the_margin_itself(small):
     pseudo-control proving the margin above a threshold: the controller's tests of its
     predicted and look-ahead states) answer margin > threshold exactly, at fixed
     thresholds and at each state's own margin and the float just below it; a stopped
-    reading leaves no plan behind for the evaluation at the same state that follows."""
+    reading leaves no plan behind for the evaluation at the same state that follows, nor
+    for worst_wind at the state evaluated before it."""
     from testbed.safety import Policy
     problem, env, _path, _file = small
     states = _random_states(problem, 900, 6)
     policy, reference = Policy(env, problem), Policy(env, problem)
+    wind0 = reference.worst_wind(states[0])
+    policy.worst_wind(states[0])
     rng = np.random.default_rng(7)
-    stopped = 0
+    stopped = 0  # the Policy's readings that stopped (a plan of NaN; none of these states' gamma is NaN)
     for s in states:
         bank = float(rng.uniform(-1.0, 1.0))
         margin = env.margin(s)
         full = reference.evaluate(s, bank)
-        assert _same([full[2], policy.present_margin(s)], [margin, margin])  # the controller's present margin
+        reference.worst_wind(s)
+        assert _same([full[2], reference.evaluated_margin(s)], [margin, margin])  # the controller's present margin
         thresholds = [-0.3, 0.0, 0.05]
         if math.isfinite(margin):
             thresholds += [margin, np.nextafter(margin, -math.inf)]
         for threshold in thresholds:
             assert env.margin_exceeds(s, threshold) == (margin > threshold), (s, threshold, margin)
-            stopped += bool(np.isnan(env._plan).all())
+            assert policy.margin_exceeds(s, threshold, bank) == (full[2] > threshold), (s, threshold, full)
+            stopped += bool(np.isnan(policy._plan).all())
+            assert _same(policy.worst_wind(states[0]), wind0), (s, threshold)  # also: the next test reads afresh
             assert policy.margin_exceeds(s, threshold, bank) == (full[2] > threshold), (s, threshold, full)
             assert _same(policy.evaluate(s, bank), full), (s, threshold)
-            policy.evaluate(states[0], math.nan)  # another state: the next test reads afresh
-    assert stopped > len(states)  # the readings did stop (else this tests nothing)
+            policy.worst_wind(states[0])
+    assert stopped >= 300, stopped  # the readings did stop (else this tests nothing)
 
 
 def test_the_controllers_decisions_are_those_of_its_margins(small):
@@ -125,9 +131,12 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
     on whole evaluations: take over unless the present margin, the margin at the predicted
     state and the look-ahead's are all above the threshold (margin, margin + hysteresis
     while intervening), and fly the predicted state's command (the present's once the
-    prediction is below the runway). Over a sequence of states inside (a steady glide
-    command) and outside (random commands), so that it takes over and hands back. This
-    coarse envelope is shallow (margins up to about 0.02): threshold 0, hysteresis 0.005."""
+    prediction is below the runway), with the same interventions. Over a sequence of states
+    inside (a steady glide command), outside and on the last 140 ft (random commands), so
+    that it takes over and hands back, the terminal value is read and predictions fall
+    below the runway; half of the decisions follow a worst_wind at the same state, as in the
+    worst-case wind mode. This coarse envelope is shallow (margins up to about 0.02):
+    threshold 0, hysteresis 0.005."""
     from testbed.pointmass import rk4_step
     from testbed.safety import Policy, SafetyController
     problem, env, _path, _file = small
@@ -139,14 +148,18 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
                        [1800.0, -4000.0, 300.0, 230 * FPS_PER_KT, math.radians(-6.0), 0.09], (3000, 6))
     margins = env.margin(pool)
     inside, outside = pool[margins > 0.0], pool[~(margins > 0.0)]
+    low = rng.uniform([5.0, -3000.0, -200.0, 170 * FPS_PER_KT, math.radians(-8.0), -0.1],
+                      [140.0, 0.0, 200.0, 210 * FPS_PER_KT, math.radians(-2.0), 0.1], (600, 6))
     assert len(inside) >= 20, len(inside)
-    intervening, flips, cleared = False, 0, 0
-    for k in range(400):
-        if rng.uniform() < 0.6:
+    intervening, flips, cleared, below, interventions = False, 0, 0, 0, []
+    for k in range(500):
+        pick = rng.uniform()
+        if pick < 0.5:
             s, attitude = inside[rng.integers(len(inside))], (0.06, 0.0)
             nominal = attitude
         else:
-            s, attitude = outside[rng.integers(len(outside))], (float(rng.uniform(0.0, 0.3)), float(rng.uniform(-0.8, 0.8)))
+            s = (outside[rng.integers(len(outside))] if pick < 0.8 else low[rng.integers(len(low))])
+            attitude = (float(rng.uniform(0.0, 0.3)), float(rng.uniform(-0.8, 0.8)))
             nominal = (float(rng.uniform(0.0, 0.35)), float(rng.uniform(-1.0, 1.0)))
         wind = (5.0, -3.0)
         threshold = 0.005 if intervening else 0.0
@@ -159,13 +172,21 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
         if not ahead[0] > 0.0:
             alpha, bank, _m = policy.evaluate(s, attitude[1])
         clear = margin > threshold and margin_ahead > threshold and env.margin(look) > threshold
+        if intervening and clear:
+            interventions[-1] = (interventions[-1][0], 0.1 * k)
+        elif not intervening and not clear:
+            interventions.append((0.1 * k, None))
         flips += intervening == clear
         cleared += clear
+        below += not ahead[0] > 0.0
         intervening = not clear
         expected = (alpha, bank, True, margin) if intervening else (*nominal, False, margin)
+        if rng.uniform() < 0.5:
+            controller.worst_wind(s)
         got = controller.decide(0.1 * k, s, *nominal, attitude, wind)
         assert _same(got, expected), (k, s, got, expected)
-    assert flips >= 20 and 20 <= cleared <= 380, (flips, cleared)
+    assert controller.interventions == interventions
+    assert flips >= 20 and 20 <= cleared <= 480 and below >= 5, (flips, cleared, below)
 
 
 def test_the_value_lands_in_its_own_model_from_inside(small):
@@ -393,7 +414,7 @@ def energy_pilot_rows(small, tmp_path_factory):
     "measured on this coarse energy-aware envelope (terminal march below 120 ft, wings level below 20 ft): of these "
     "12 starts the controller lands 9 under sampled winds and 9 under the worst-case wind (of runs 0 to 29: 22 and 23 "
     "of 30), the misses in x and the sink rate; quickstart.toml lands 24 of 24, careless-pilot.toml 197 of "
-    "200 and 188 under the worst-case wind (README, 'What the envelope does not yet do')"))
+    "200 and 189 under the worst-case wind (README, 'What the envelope does not yet do')"))
 @pytest.mark.parametrize("wind", ["sampled", "worst-case"])
 def test_pilot_inside_the_energy_aware_envelope_with_the_controller_lands(energy_pilot_rows, wind):
     assert_every_inside_run_landed(energy_pilot_rows[wind, True], 0.01)
