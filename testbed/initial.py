@@ -26,7 +26,13 @@ from testbed.errors import InputError
 from testbed.units import FPS_PER_KT, RAD_PER_DEG
 
 STREAMS = ("initial", "wind", "pilot", "turbulence")
-_BATCH = 512  # rejection sampling draws this many states per margin query
+_BATCH = 512  # rejection sampling draws this many states at a time
+# ... and queries their margins this many at a time, in draw order, up to the first
+# accepted: a margin of the energy-aware envelope is about 0.1 ms, so a whole batch of
+# 512 was 45 ms of each quickstart run (about a tenth of it) where the first accepted
+# state comes within the first few dozen. The same state is chosen either way: each
+# margin of a batch is computed on its own, whatever the batch.
+_QUERY = 16
 
 
 def streams(scenario, run_index):
@@ -74,10 +80,12 @@ def initial_state(scenario, envelope, run_index, rng=None):
     while drawn < limit:
         n = min(_BATCH, limit - drawn)
         states = rng.uniform(lo, hi, size=(n, 6))
-        margins = np.asarray(envelope.margin(states, source), dtype=float)
-        ok = np.flatnonzero(np.isfinite(margins) & accept(margins))
-        if ok.size:
-            return states[ok[0]], float(margins[ok[0]]), mode
+        for first in range(0, n, _QUERY):
+            chunk = states[first:first + _QUERY]
+            margins = np.asarray(envelope.margin(chunk, source), dtype=float)
+            ok = np.flatnonzero(np.isfinite(margins) & accept(margins))
+            if ok.size:
+                return chunk[ok[0]], float(margins[ok[0]]), mode
         drawn += n
     want = {"inside": f"margin >= {r['margin']:g}", "outside": f"margin <= -{r['margin']:g}",
             "boundary": f"|margin| <= {r['boundary_band']:g}"}[mode]

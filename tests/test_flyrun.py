@@ -210,6 +210,25 @@ def test_run_k_is_reproducible_and_its_draws_depend_on_seed_and_k_only(make):
     assert np.array_equal(initial_state(scn, env, 4)[0], [a[k] for k in ("h0_ft", "x0_ft", "y0_ft", "v0_fps", "gamma0_rad", "psi0_rad")])
 
 
+@pytest.mark.parametrize("distribution", ["inside", "outside", "boundary"])
+def test_a_start_is_the_first_accepted_draw_of_its_batch(make, distribution):
+    """initial_state queries a batch's margins a few at a time and stops at the first state
+    accepted: it must be the state the whole batch's margins pick (the first accepted in
+    draw order), with that margin."""
+    from testbed.initial import _BATCH, box, streams
+    scn, env, _path = make(f"first-{distribution}", initial={"distribution": distribution, "margin": 0.05})
+    lo, hi = box(scn)
+    accept = {"inside": lambda m: m >= 0.05, "outside": lambda m: m <= -0.05,
+              "boundary": lambda m: np.abs(m) <= scn.raw["initial"]["boundary_band"]}[distribution]
+    for k in range(6):
+        states = streams(scn, k)["initial"].uniform(lo, hi, size=(_BATCH, 6))
+        margins = env.margin(states)
+        ok = np.flatnonzero(np.isfinite(margins) & accept(margins))
+        assert ok.size, (distribution, k)  # within the first batch here
+        state, margin, group = initial_state(scn, env, k)
+        assert np.array_equal(state, states[ok[0]]) and margin == margins[ok[0]] and group == distribution
+
+
 def test_bad_inputs_are_input_errors_naming_the_key(make, tmp_path, capsys):
     scn, env, path = make("impossible", initial={"distribution": "inside", "margin": 0.99, "max_draws": 600})
     with pytest.raises(InputError, match=r"\[initial\] max_draws = 600"):
