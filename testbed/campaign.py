@@ -12,7 +12,9 @@ only the installed package and the vehicle folder at the same path). The parent 
 each row as its run completes, appends the run to the campaign's rerun recording, and
 prints a progress line with the run's result. Each run's MCAP log is written by the
 worker that flew it, under `OUT/runs/` (on a cluster: a folder the workers can write,
-at the same path). Run K depends on (seed, K) alone, so the rows are the same whatever
+at the same path; each attempt writes its own `run-K.mcap.<tag>.part` until the log is
+complete, since a task cancelled on the cluster may still be flying beside its
+resubmission). Run K depends on (seed, K) alone, so the rows are the same whatever
 flies them and in whatever order.
 
 A worker that dies in a run (SIGKILL, the out-of-memory killer, a crash in native code;
@@ -55,6 +57,7 @@ import tempfile
 import threading
 import time
 import traceback
+import uuid
 from concurrent.futures import FIRST_COMPLETED, CancelledError, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -295,10 +298,10 @@ class _Recording:
 
 # Flying ----------------------------------------------------------------------------------------
 
-def _fly_one(scn, env, env_path, out_dir, k, rerun):
+def _fly_one(scn, env, env_path, out_dir, k, rerun, part_tag=""):
     """One run through testbed.flyrun: (row, its FlightData for the rerun recording or None)."""
     from testbed.flyrun import fly_run
-    result = fly_run(scn, k, out_dir, env, envelope_path=env_path, log_rerun_record=rerun)
+    result = fly_run(scn, k, out_dir, env, envelope_path=env_path, log_rerun_record=rerun, log_part_tag=part_tag)
     return result if rerun else (result, None)
 
 
@@ -607,7 +610,9 @@ def _dask_fly(scn, env_bytes, env_sha, out_dir, k):
     env, env_path = cached
     Path(out_dir, RUNS_DIR).mkdir(parents=True, exist_ok=True)
     doomed = _test_kill_armed(k, out_dir)
-    result = _fly_one(scn, env, env_path, out_dir, k, scn.raw["logging"]["rerun"])
+    # a task cancelled on the cluster may still be flying run k while its resubmission
+    # does (Dask cannot stop a running task): each attempt writes its own log until done
+    result = _fly_one(scn, env, env_path, out_dir, k, scn.raw["logging"]["rerun"], uuid.uuid4().hex[:12])
     if doomed:
         _sigkill()
     return result

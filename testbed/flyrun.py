@@ -194,7 +194,8 @@ def _out_of_domain(state, domain):
     return "left the flight domain: " + next(text for bad, text in checks if bad)
 
 
-def fly_run(scenario, run_index, out_dir, envelope, envelope_path=None, log_mcap=None, log_rerun_record=False):
+def fly_run(scenario, run_index, out_dir, envelope, envelope_path=None, log_mcap=None, log_rerun_record=False,
+            log_part_tag=""):
     """Fly run K of the scenario in JSBSim, closed loop; returns one results row (a dict
     with exactly RUN_COLUMNS).
 
@@ -203,6 +204,8 @@ def fly_run(scenario, run_index, out_dir, envelope, envelope_path=None, log_mcap
     also be the path of the file itself (`glideback fly` writes run.mcap), or False.
     envelope_path: the envelope file, for the log's metadata. log_rerun_record: return
     (row, FlightData) instead, the flight for the campaign's rerun recording (picklable).
+    log_part_tag: the MCAP log is written as run-K.mcap.<tag>.part until it is complete
+    (testbed.mcaplog), for attempts of one run that may fly at once (on a Dask cluster).
     Bad inputs raise InputError before the flight; a run that breaks is a row with
     outcome "error"."""
     wall0 = time.perf_counter()
@@ -232,7 +235,8 @@ def fly_run(scenario, run_index, out_dir, envelope, envelope_path=None, log_mcap
                  margin0=margin0 if math.isfinite(margin0) else None)
     if mcap_path is not None:
         mcap_path.parent.mkdir(parents=True, exist_ok=True)
-        with McapRunWriter(mcap_path, record, every=scenario.raw["logging"]["every_steps"]) as writer:
+        with McapRunWriter(mcap_path, record, every=scenario.raw["logging"]["every_steps"],
+                           part_tag=log_part_tag) as writer:
             end = _loop(s, sim, record, guidance, controller, wind, worst, writer, wall0)
     else:
         end = _loop(s, sim, record, guidance, controller, wind, worst, None, wall0)

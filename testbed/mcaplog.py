@@ -16,8 +16,9 @@ would write null. log_time and publish_time are the simulation time in ns. Chunk
 zstd-compressed. One metadata record, "glideback", holds the record's metadata (values as
 strings, JSON for non-strings).
 
-Files: the writer writes `<path>.part` and renames it on close, so a file under the final
-name is always complete. If the `with` block raises, the writer still writes the rows
+Files: the writer writes `<path>.part` (`<path>.<tag>.part` given a part_tag: a Dask
+attempt's, since a cancelled task may still be running beside its resubmission) and
+renames it on close, so a file under the final name is always complete. If the `with` block raises, the writer still writes the rows
 recorded so far, adds a metadata record "glideback.interrupted" with the error, finalizes
 the file (valid, indexed) and names it `<stem>.interrupted.mcap`. A process killed
 outright leaves only the truncated `<path>.part`: every update flushes the finished
@@ -104,13 +105,14 @@ class McapRunWriter:
     decimated to every `every`-th step (row indices 0, every, 2 every, ...), events are
     all written. Messages are compressed in chunks of about `chunk_size` bytes, and a
     process killed outright loses the chunk in progress. Use as a context manager; an
-    existing file at `path` is replaced."""
+    existing file at `path` is replaced. part_tag: the file is written as
+    `<path>.<part_tag>.part` until it is renamed (module docstring), else `<path>.part`."""
 
-    def __init__(self, path, record, every=1, chunk_size=64 * 1024):
+    def __init__(self, path, record, every=1, chunk_size=64 * 1024, part_tag=""):
         if int(every) != every or every < 1:
             raise ValueError(f"every must be a positive integer, got {every!r}")
         self.path = Path(path)
-        self.part_path = self.path.with_name(self.path.name + ".part")
+        self.part_path = self.path.with_name(self.path.name + (f".{part_tag}" if part_tag else "") + ".part")
         self.interrupted_path = self.path.with_name(f"{self.path.stem}.interrupted{self.path.suffix}")
         self.record, self.every = record, int(every)
         self._next_row, self._next_event = 0, 0

@@ -173,9 +173,16 @@ class _Salvage:
 
 
 def default_out(path):
-    """`run-3.mcap.part` and `run-3.mcap` -> `run-3.recovered.mcap` beside them."""
+    """`run-3.mcap.part`, a Dask attempt's `run-3.mcap.<tag>.part` and `run-3.mcap` ->
+    `run-3.recovered.mcap` beside them."""
     path = Path(path)
-    stem = path.name.removesuffix(".part").removesuffix(".mcap")
+    name = path.name
+    if name.endswith(".part"):
+        name = name.removesuffix(".part")
+        head, dot, tag = name.rpartition(".")
+        if dot and head.endswith(".mcap") and tag and tag != "mcap":
+            name = head
+    stem = name.removesuffix(".mcap")
     return path.with_name(f"{stem}.recovered.mcap")
 
 

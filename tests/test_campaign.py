@@ -440,7 +440,10 @@ def test_a_run_that_loses_its_dask_worker_twice_is_an_error_row(setup, cache, mo
 
 def test_a_dask_run_cancelled_on_the_cluster_is_flown_again(setup, cache):
     """A run's task cancelled on the cluster (as a scheduler reconnect cancels every task of
-    the client; Dask's wait then raises) is submitted again, and the rows are the serial ones."""
+    the client; Dask's wait then raises) is submitted again, and the rows are the serial ones.
+    The task cancelled is one a worker is flying: Dask cannot stop it, so it flies on beside
+    its resubmission, each attempt writing its own log until complete (a clean-clone CI run
+    caught the two attempts renaming one run-K.mcap.part)."""
     from distributed import Future, LocalCluster, default_client
     path, root, rows, _ = setup
     out, lines, cancelled = root / "dask-cancelled", [], []
@@ -449,8 +452,9 @@ def test_a_dask_run_cancelled_on_the_cluster_is_flown_again(setup, cache):
         lines.append(line)
         if line.startswith("[") and " 3/" in line and not cancelled:
             client = default_client()
-            key = next(k for k, state in client.futures.items()
-                       if str(k).startswith("_dask_fly") and state.status == "pending")
+            flying = [k for keys in client.processing().values() for k in keys if str(k).startswith("_dask_fly")]
+            key = flying[0] if flying else next(k for k, state in client.futures.items()
+                                                if str(k).startswith("_dask_fly") and state.status == "pending")
             cancelled.append(key)
             client.cancel([Future(key, client)])
 
@@ -459,6 +463,11 @@ def test_a_dask_run_cancelled_on_the_cluster_is_flown_again(setup, cache):
     assert (result.stored, result.interrupted) == (RUNS, False), (result, lines)
     assert len(cancelled) == 1 and sum("its Dask task was cancelled" in line for line in lines) == 1, lines
     assert _flight_rows(out) == rows
+    logs = {p.name for p in (out / "runs").iterdir()}
+    assert {f"run-{k}.mcap" for k in range(RUNS)} <= logs  # a cancelled attempt still flying may leave its .part
+    assert all(name.endswith(".part") for name in logs - {f"run-{k}.mcap" for k in range(RUNS)}), logs
+    for k in range(RUNS):
+        assert _readable(out / "runs" / f"run-{k}.mcap")[0] > 0
 
 
 def test_a_dask_cluster_left_without_workers_stops_the_campaign(setup, cache, tmp_path):

@@ -194,6 +194,22 @@ def test_a_writer_stopped_while_it_opens_leaves_no_file(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_two_attempts_of_one_run_write_their_own_part_files(tmp_path):
+    """Two attempts of one run at once (a Dask task cancelled while flying, beside its
+    resubmission), each with its own part tag: neither truncates the other's file, both
+    close, and the file under the final name is complete and readable. With one shared
+    run.mcap.part the second attempt's open truncated the first's, and whichever closed
+    second found no .part to rename (a clean-clone CI run)."""
+    path = tmp_path / "run.mcap"
+    first = McapRunWriter(path, descent(), part_tag="a1")
+    second = McapRunWriter(path, descent(), part_tag="b2")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.mcap.a1.part", "run.mcap.b2.part"]
+    first.close()
+    second.close()
+    assert [p.name for p in tmp_path.iterdir()] == ["run.mcap"]
+    assert len(read(path)[1]) > 0
+
+
 def test_killed_writer_leaves_only_a_part_file_with_the_finished_chunks(tmp_path):
     path = tmp_path / "run.mcap"
     script = (f"import os, sys; sys.path.insert(0, {str(Path(__file__).parent)!r})\n"

@@ -140,6 +140,7 @@ def test_files_that_are_not_mcap_are_input_errors_and_leave_no_output(tmp_path, 
 
 def test_default_output_names():
     assert default_out("runs/run-3.mcap.part") == Path("runs/run-3.recovered.mcap")
+    assert default_out("runs/run-3.mcap.0a1b2c3d4e5f.part") == Path("runs/run-3.recovered.mcap")  # a Dask attempt's
     assert default_out("a/run-3.interrupted.mcap") == Path("a/run-3.interrupted.recovered.mcap")
 
 
