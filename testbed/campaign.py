@@ -509,13 +509,16 @@ class _Pool:
         """Stop: runs not started are cancelled, workers in a run are terminated (SIGTERM:
         each finalises its run's log and dies), idle ones leave as the pool shuts down."""
         if self.pool is not None:
-            for future in self.pending:
-                future.cancel()
             processes = list((getattr(self.pool, "_processes", None) or {}).values())
+            # the pool's own thread cancels the runs not started (a future cancelled here
+            # stays in its list, and when the workers' deaths break the pool, Python 3.11's
+            # thread sets an exception on it and dies of InvalidStateError: a traceback on
+            # the campaign's stderr, caught by the Ctrl-C test under load)
+            self.pool.shutdown(wait=False, cancel_futures=True)
             for process in processes:  # runs in flight are abandoned
                 process.terminate()
             self._reap(processes)
-            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool.shutdown(wait=True)
             self.pool, self.pending = None, {}
         self.tracks.cleanup()
 
@@ -592,11 +595,22 @@ def _sigkill():
 
 
 _DASK_ENVELOPES = {}
+# One run at a time in a Dask worker process: a run's controller shares its policy's and
+# envelope's scratch buffers and evaluation cache with every run of the process, and the
+# envelope file is written once per process; a worker started with more than one thread
+# (dask-jobqueue's default) would fly runs at once on them. The campaign says so at start.
+_DASK_RUN_LOCK = threading.Lock()
 
 
 def _dask_fly(scn, env_bytes, env_sha, out_dir, k):
     """A Dask task: run K with the envelope whose file bytes were scattered to the worker
-    (loaded once per worker process, checked against its SHA-256)."""
+    (loaded once per worker process, checked against its SHA-256), one run at a time per
+    process (_DASK_RUN_LOCK)."""
+    with _DASK_RUN_LOCK:
+        return _dask_fly_locked(scn, env_bytes, env_sha, out_dir, k)
+
+
+def _dask_fly_locked(scn, env_bytes, env_sha, out_dir, k):
     cached = _DASK_ENVELOPES.get(env_sha)
     if cached is None:
         from testbed import envelope as envelope_mod
@@ -648,7 +662,11 @@ def _fly_dask(address, security, scn, env, env_path, out_dir, todo, finished, pr
             return future
 
         queue = list(reversed(todo))
-        window = IN_FLIGHT_PER_WORKER * max(1, sum(client.nthreads().values()))
+        threads = client.nthreads()
+        if any(n > 1 for n in threads.values()):
+            progress(f"note: Dask workers with more than one thread ({max(threads.values())}) fly one run at a "
+                     "time each; start them with --nthreads 1 and --nworkers N for N runs at once")
+        window = IN_FLIGHT_PER_WORKER * max(1, sum(threads.values()))
         pending = {submit(queue.pop()) for _ in range(min(window, len(queue)))}
         watch = _NoWorkers(client, address, scn.raw["cluster"]["no_workers_timeout_s"])
         try:

@@ -16,6 +16,7 @@ import signal
 import sqlite3
 import subprocess
 import sys
+import threading
 import time
 from multiprocessing import get_context
 from pathlib import Path
@@ -130,6 +131,36 @@ def test_two_processes_and_dask_give_the_serial_rows(setup, cache, monkeypatch):
         run_campaign(path, root / "dask", scheduler=cluster.scheduler_address, report=False, **QUIET)
     assert _flight_rows(root / "dask") == rows
     assert len(list((root / "dask" / "runs").glob("run-*.mcap"))) == RUNS
+
+
+def test_a_dask_worker_with_several_threads_flies_one_run_at_a_time(setup, cache, monkeypatch):
+    """A Dask worker started with several threads (dask-jobqueue's default) would fly runs
+    at once on them, and a process's runs share the controller's scratch buffers and
+    evaluation cache: the worker flies one at a time (campaign._DASK_RUN_LOCK), the
+    campaign says so, and the rows are the serial ones. The worker runs in this process
+    (processes=False), so that the runs in flight at once can be counted."""
+    from distributed import LocalCluster
+    path, root, rows, _ = setup
+    flying, most, guard = [0], [0], threading.Lock()
+    fly = campaign._dask_fly_locked
+
+    def counted(*args):
+        with guard:
+            flying[0] += 1
+            most[0] = max(most[0], flying[0])
+        try:
+            return fly(*args)
+        finally:
+            with guard:
+                flying[0] -= 1
+    monkeypatch.setattr(campaign, "_dask_fly_locked", counted)
+    lines = []
+    with LocalCluster(n_workers=1, threads_per_worker=3, processes=False, dashboard_address=None) as cluster:
+        run_campaign(path, root / "dask-threads", scheduler=cluster.scheduler_address, report=False,
+                     progress=lines.append)
+    assert most[0] == 1
+    assert any(line.startswith("note: Dask workers with more than one thread (3)") for line in lines), lines
+    assert _flight_rows(root / "dask-threads") == rows
 
 
 def test_stopped_part_way_then_resumed(setup, cache):
