@@ -422,17 +422,19 @@ class Envelope:
         return np.minimum(fast, slow)
 
     def margin_exceeds(self, state, threshold, source="decomposition"):
-        """Whether one state's margin is above `threshold` (False off the grids): the same
-        answer as margin(state) > threshold, with less work on an energy-aware envelope,
-        whose slow reading stops at the first pseudo-control that proves it (the safety
-        controller's look-ahead needs no more)."""
+        """Whether the margin is above `threshold` (False off the grids), for one state (6,)
+        or states (n, 6): the same answer as margin(state) > threshold, with less work for
+        one state of an energy-aware envelope, whose slow reading stops at the first
+        pseudo-control that proves it (the safety controller's look-ahead needs no more)."""
+        s = np.asarray(state, dtype=np.float64)
+        if s.ndim != 1:
+            return np.asarray(self.margin(s, source) > threshold)
         if self._speed_axis and source != "6d":
             from testbed import energy_read
-            s = np.asarray(state, dtype=np.float64)
             threshold = float(threshold)
             return bool(energy_read.margin_one(s, self._fast_sign, self._energy_args, self._work, self._plan,
                                                threshold) > threshold)
-        return bool(self.margin(state, source) > threshold)
+        return bool(self.margin(s, source) > threshold)
 
     def inside(self, state, margin=0.0, source="decomposition"):
         """Whether the state(s) lie inside with at least `margin` to spare (False off the grids)."""

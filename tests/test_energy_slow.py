@@ -124,6 +124,8 @@ def test_the_margin_above_a_threshold_is_decided_as_the_margin_itself(small):
             assert _same(policy.evaluate(s, bank), full), (s, threshold)
             policy.worst_wind(states[0])
     assert stopped >= 300, stopped  # the readings did stop (else this tests nothing)
+    margins = env.margin(states)
+    np.testing.assert_array_equal(env.margin_exceeds(states, 0.0), margins > 0.0)  # many states at once
 
 
 def test_the_controllers_decisions_are_those_of_its_margins(small):
