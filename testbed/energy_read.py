@@ -68,9 +68,10 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
         if not axes[base + 1] - 1e-9 <= xi <= axes[base + 1] + axes[base + 2] * (axes[base + 3] - 1) + 1e-9:
             on = False
     out[0], out[1], out[2], out[3] = state[4], 0.0, 0.0, 0.0
+    stop = stop_below if cons < stop_below else -math.inf  # the domain term alone may keep the value above it
     if t_levels_ft.shape[0] > 1 and h <= t_levels_ft[t_levels_ft.shape[0] - 1] + 1e-9:
         value = read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits, wind_altitude_ft,
-                              wind_bounds, out, bank_now, stop_below if cons < stop_below else -math.inf)
+                              wind_bounds, out, bank_now, stop)
         return max(value, cons), on
     zero = 0
     while zero + 1 < n and levels_ft[zero] < -1e-6:
@@ -89,7 +90,6 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     n_t = t_levels_ft.shape[0]
     # the band above the terminal top arrives with its held gamma: read there at that gamma
     junction = n_t > 1 and abs(levels_ft[k] - t_levels_ft[n_t - 1]) < 1e-6
-    stop = stop_below if cons < stop_below else -math.inf  # the domain term alone may keep the value above it
     for c in range(gammas.shape[0]):
         good, ve, dp, tt = band_flight(pm, air, h, drop, v0, gammas[c], mus[c], limits[0], limits[1], limits[2],
                                        limits[3], k == zero, limits[4], limits[5])

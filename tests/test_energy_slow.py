@@ -59,21 +59,6 @@ def test_the_envelope_is_neither_empty_nor_everything(small):
     assert 1e-4 < share < 0.5, share
 
 
-def test_the_margin_of_one_state_is_the_margin_of_the_array(small):
-    """The one-state margin (energy_read.margin_one, one compiled call for the controller)
-    against the array path, NaN off the grids included, above and below the terminal top."""
-    problem, env, _path, _file = small
-    d = problem.domain
-    rng = np.random.default_rng(4)
-    states = rng.uniform([0.0, d.min_x_ft, -d.max_abs_y_ft, d.min_speed_fps - 20.0, -0.5, -math.pi],
-                         [d.max_altitude_ft, d.max_x_ft, d.max_abs_y_ft, d.max_speed_fps, 0.1, math.pi], (3000, 6))
-    states[:1000, 0] = rng.uniform(0.0, 150.0, 1000)
-    states[1000:1500, 1:3] = rng.uniform(-300.0, 300.0, (500, 2))  # near the box: inside as well as outside
-    one = np.array([env.margin(s) for s in states])
-    assert np.isnan(one).any() and (one > 0.0).any() and (one < 0.0).any()  # every case covered
-    np.testing.assert_allclose(one, env.margin(states), rtol=0, atol=1e-12, equal_nan=True)
-
-
 def _random_states(problem, n, seed):
     """States over the whole domain, a third below 150 ft (the terminal march) and some
     near the box, off the V axis among them."""
@@ -84,6 +69,16 @@ def _random_states(problem, n, seed):
     states[: n // 3, 0] = rng.uniform(0.0, 150.0, n // 3)
     states[n // 3: n // 2, 1:3] = rng.uniform(-300.0, 300.0, (n // 2 - n // 3, 2))
     return states
+
+
+def test_the_margin_of_one_state_is_the_margin_of_the_array(small):
+    """The one-state margin (energy_read.margin_one, one compiled call for the controller)
+    against the array path, NaN off the grids included, above and below the terminal top."""
+    problem, env, _path, _file = small
+    states = _random_states(problem, 3000, 4)
+    one = np.array([env.margin(s) for s in states])
+    assert np.isnan(one).any() and (one > 0.0).any() and (one < 0.0).any()  # every case covered
+    np.testing.assert_allclose(one, env.margin(states), rtol=0, atol=1e-12, equal_nan=True)
 
 
 def _same(a, b):
