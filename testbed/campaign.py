@@ -235,7 +235,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     complete = stored == total
     if report and complete:
         from testbed.report import write_report
-        write_report(out_dir, csv=True, progress=progress)
+        write_report(out_dir, csv=True, progress=progress, envelope=env)  # env is envelope.npz's (same key)
     return CampaignResult(out_dir, stored, total, bar.flown, bar.landed, bool(stop_signal) or not complete,
                           stop_signal, lost)
 

@@ -8,7 +8,7 @@ import math
 import numba as nb
 import numpy as np
 
-from testbed.energy_slow import OUTSIDE, _arc, _fast_inside, band_air, band_flight, quad, worst_corner
+from testbed.energy_slow import FINAL_MIN_GAMMA_RAD, OUTSIDE, _arc, _fast_inside, band_air, band_flight, quad, worst_corner
 from testbed.energy_terminal import arc_end, on_gamma_axis, quad5, speed_gamma_cell, worst_corner5
 from testbed.energy_terminal import band_air as terminal_air
 from testbed.energy_terminal import band_step as terminal_step
@@ -33,6 +33,15 @@ PLAN_TIE = 0.005
 # rad of bank per rad of flight-path angle in the plan's tie (the banks are 30 deg apart,
 # the gammas 0.5 to 6 deg)
 PLAN_TIE_GAMMA_WEIGHT = 3.0
+# The tie measures the flight-path angle from the vehicle's, but from no steeper than
+# this (rad; the final's steepest target, energy_slow.FINAL_MIN_GAMMA_RAD): nearest the
+# attitude of a vehicle diving at -17 deg is another steep plan, and near-ties chosen
+# that way held careless-pilot.toml's run 134 in a -17 to -20 deg dive from 1,600 ft to
+# 130 ft, 1,800 ft short (docs/envelope.md). Measured (careless-pilot.toml, 200 runs each,
+# seeds 11 and 12, sampled and worst-case winds): 780 of 800 land against 767 measured from
+# the attitude itself (198, 192, 195, 195 against 197, 189, 193, 188), 2 severe misses
+# against 7; touchdowns short of the box 1 against 7 (two of those 7 over 1,700 ft short).
+PLAN_TIE_STEEPEST_RAD = FINAL_MIN_GAMMA_RAD
 
 
 @nb.njit(cache=True)
@@ -134,8 +143,9 @@ def _record(cand, n, value, gamma, bank, wx, wy):
 @nb.njit(cache=True)
 def _attitude_distance(bank, gamma, bank_now, gamma_now):
     """How far a pseudo-control (bank, gamma) is from the vehicle's attitude (bank_now,
-    gamma_now), rad of bank: the plan's tie (PLAN_TIE_GAMMA_WEIGHT)."""
-    return abs(bank - bank_now) + PLAN_TIE_GAMMA_WEIGHT * abs(gamma - gamma_now)
+    gamma_now), rad of bank: the plan's tie (PLAN_TIE_GAMMA_WEIGHT), gamma measured from
+    no steeper than PLAN_TIE_STEEPEST_RAD."""
+    return abs(bank - bank_now) + PLAN_TIE_GAMMA_WEIGHT * abs(gamma - max(gamma_now, PLAN_TIE_STEEPEST_RAD))
 
 
 @nb.njit(cache=True)

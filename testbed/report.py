@@ -144,9 +144,12 @@ def markdown(summary):
     return "\n".join(lines)
 
 
-def write_report(out_dir, csv=False, progress=print):
+def write_report(out_dir, csv=False, progress=print, envelope=None):
     """Rebuild summary.json, summary.md and plots/*.png of the campaign in `out_dir` from
-    its store (and results.csv with csv=True). Returns the summary dict."""
+    its store (and results.csv with csv=True). Returns the summary dict. envelope: the
+    campaign's envelope (its envelope.npz), if the caller has it loaded (the campaign
+    does: loading 430 MB again took about 1 s of the quickstart campaign's 3 s report);
+    else the trajectories plot loads out_dir's envelope.npz."""
     out_dir = Path(out_dir)
     with Store.open(out_dir / FILENAME) as store:
         rows, campaign = store.rows(), store.campaign()
@@ -159,7 +162,7 @@ def write_report(out_dir, csv=False, progress=print):
     plots.mkdir(exist_ok=True)
     raw = _raw(campaign)
     for name, plot in PLOTS.items():
-        plot(plots / f"{name}.png", rows, raw, out_dir)
+        plot(plots / f"{name}.png", rows, raw, out_dir, envelope)
     progress(f"wrote {out_dir / 'summary.json'}, {out_dir / 'summary.md'} and {len(PLOTS)} plots in {plots}")
     return summary
 
@@ -183,7 +186,7 @@ def _touched(rows):
     return [r for r in rows if r["td_x_ft"] is not None]
 
 
-def plot_dispersion(path, rows, raw, _out_dir):
+def plot_dispersion(path, rows, raw, _out_dir, _envelope):
     """Touchdown points in the runway frame over the touchdown box (x along, y right)."""
     t = raw["touchdown"]
     fig, ax = _figure()
@@ -204,7 +207,7 @@ def plot_dispersion(path, rows, raw, _out_dir):
     fig.savefig(path, dpi=100)
 
 
-def plot_histograms(path, rows, raw, _out_dir):
+def plot_histograms(path, rows, raw, _out_dir, _envelope):
     """Sink rate and touchdown airspeed, with the limits."""
     t = raw["touchdown"]
     fig, (a1, a2) = _figure(2)
@@ -225,7 +228,7 @@ def plot_histograms(path, rows, raw, _out_dir):
     fig.savefig(path, dpi=100)
 
 
-def plot_success_margin(path, rows, raw, _out_dir):
+def plot_success_margin(path, rows, raw, _out_dir, _envelope):
     """Each run's outcome (landed 1, not 0) against its initial envelope margin, with the
     success rate in margin bins."""
     fig, ax = _figure()
@@ -293,17 +296,19 @@ def envelope_profile_strips(envelope, domain, n=121):
     return [np.column_stack([line[:, 1], line[:, 0], np.zeros(len(line))]) for line in lines if len(line) > 1] or None
 
 
-def plot_trajectories(path, rows, raw, out_dir):
+def plot_trajectories(path, rows, raw, out_dir, env):
     """Ground tracks over the slow envelope's (x, y) slice at the median start height and
     psi = 0, and height profiles over its (x, h) slice at y = 0, psi = 0; green where the
-    run landed, red where not. Only runs with an MCAP log are drawn."""
+    run landed, red where not. Only runs with an MCAP log are drawn. env: the campaign's
+    envelope, or None to load out_dir's envelope.npz (no slices if there is none)."""
     from testbed import envelope as envelope_mod
     d = raw["flight_domain"]
     fig, (a1, a2) = _figure(2)
     env_path = out_dir / "envelope.npz"
     h_slice = float(np.median([r["h0_ft"] for r in rows])) if rows else 0.5 * d["max_altitude_ft"]
-    if env_path.is_file():
+    if env is None and env_path.is_file():
         env = envelope_mod.load(env_path)
+    if env is not None:
         xs = np.linspace(d["min_x_ft"], d["max_x_ft"], 161)
         ys = np.linspace(-d["max_abs_y_ft"], d["max_abs_y_ft"], 121)
         hs = np.linspace(0.0, d["max_altitude_ft"], 121)

@@ -68,6 +68,7 @@ from testbed.queries import flare_margin, lookup, lookup_args, slow_plan, slow_v
 from testbed.rlv_systems import FastRLV, SlowRLV, _bank_best, _fast_optimal_control, _slow_optimal_control, candidate_alphas
 from testbed.stretch import to_physical
 from testbed.winds import wind_bound
+from testbed.energy_read import margin_one
 from testbed.energy_read import read as energy_read
 # GAMMA_GAIN_PER_S (1/s): how fast the controller brings gamma to the slow problem's
 # gamma*; defined with the terminal march (testbed.energy_terminal), which models this law
@@ -388,6 +389,12 @@ class SafetyController:
         self.look_ahead_s = float(look_ahead_s)
         self.policy = Policy(envelope, problem, source)
         self._envelope, self._source = envelope, source
+        # an energy-aware envelope's look-ahead in one compiled call (_held_margin_exceeds):
+        # its fast-value sign, reading arguments and scratch buffers of its own
+        self._held = None
+        if source != "6d" and self.policy._speed_axis:
+            self._held = (1.0 if _mode(envelope.fast) == "max" else -1.0, self.policy._energy, np.empty(6),
+                          np.empty(4))
         self.interventions = []
         self.intervening = False
         self._state = np.empty(6)
@@ -435,6 +442,9 @@ class SafetyController:
         look_ahead_s from state takes the point mass (False off the grids, below the runway
         among them)."""
         steps = max(1, math.ceil(self.look_ahead_s / LOOK_AHEAD_STEP_S - 1e-9))
+        if self._held is not None:
+            return bool(_held_margin_exceeds(self.policy._pm, state, alpha_rad, bank_rad, wind_fps[0], wind_fps[1],
+                                             steps, self.look_ahead_s / steps, *self._held, float(threshold)))
         for _ in range(steps):
             state = rk4_step(self.policy._pm, state, alpha_rad, bank_rad, wind_fps[0], wind_fps[1],
                              self.look_ahead_s / steps)
@@ -445,6 +455,17 @@ class SafetyController:
         s = self._state
         s[0], s[1], s[2], s[3], s[4], s[5] = state6
         return self.policy.worst_wind(s)
+
+
+@nb.njit(cache=True)
+def _held_margin_exceeds(pm, state, alpha, bank, wx, wy, steps, dt_s, fast_sign, energy, work, plan, threshold):
+    """Envelope.margin_exceeds(state', threshold) of an energy-aware envelope, where state'
+    is the point mass `steps` RK4 steps of dt_s (s) on from state holding alpha and bank
+    (rad) in the wind (wx, wy) ft/s: the nominal look-ahead (SafetyController) in one
+    compiled call instead of steps + 1 from Python (the same steps and the same reading)."""
+    for _ in range(steps):
+        state = rk4_step(pm, state, alpha, bank, wx, wy, dt_s)
+    return margin_one(state, fast_sign, energy, work, plan, threshold) > threshold
 
 
 def fly_point_mass(policy, problem, state, worst_wind=True, dt_s=0.05, t_max_s=400.0):

@@ -110,6 +110,16 @@ def test_serial_campaign_stores_every_run_once_and_reports(setup):
         assert store.campaign()["scenario_text"] == SCENARIO
 
 
+def test_the_report_rebuilt_from_the_folder_draws_what_the_campaign_drew(setup):
+    """The campaign hands its loaded envelope to the report instead of loading envelope.npz
+    again; `glideback report` loads the file: the same plots, byte for byte."""
+    from testbed.report import PLOTS, write_report
+    out = setup[1] / "serial"
+    drawn = {name: (out / "plots" / f"{name}.png").read_bytes() for name in PLOTS}
+    write_report(out, **QUIET)
+    assert {name: (out / "plots" / f"{name}.png").read_bytes() for name in PLOTS} == drawn
+
+
 def _recorded_runs(path):
     """The run indices in a rerun recording file (entities runs/K/...)."""
     from rerun.chunk import RrdReader

@@ -123,6 +123,32 @@ def test_the_margin_above_a_threshold_is_decided_as_the_margin_itself(small):
     np.testing.assert_array_equal(env.margin_exceeds(states, 0.0), margins > 0.0)  # many states at once
 
 
+def test_the_compiled_look_ahead_is_the_steps_and_the_reading_one_by_one(small):
+    """SafetyController's nominal look-ahead on an energy-aware envelope (one compiled call,
+    _held_margin_exceeds) against its definition, RK4 steps of look_ahead_s / 6 and then
+    Envelope.margin > threshold, at the look-ahead state's own margin and the float below
+    it (so that any difference in that state shows), over states from near the ground to
+    the top of the domain."""
+    from testbed.pointmass import rk4_step
+    from testbed.safety import SafetyController
+    problem, env, _path, _file = small
+    controller = SafetyController(env, problem, 0.0, 0.005, lead_s=0.6, look_ahead_s=3.0)
+    assert controller._held is not None  # the compiled path
+    pm, rng = problem.point_mass(), np.random.default_rng(12)
+    checked = 0
+    for s in _random_states(problem, 400, 13):
+        command, wind = (float(rng.uniform(0.0, 0.35)), float(rng.uniform(-1.0, 1.0))), (4.0, -6.0)
+        look = s
+        for _ in range(6):
+            look = rk4_step(pm, look, *command, *wind, 0.5)
+        margin = env.margin(look)
+        thresholds = [-0.3, 0.0]
+        if math.isfinite(margin):
+            thresholds += [margin, np.nextafter(margin, -math.inf)]
+            checked += 1
+        for threshold in thresholds:
+            assert controller._nominal_clear(s, *command, wind, threshold) == (margin > threshold), (s, threshold)
+    assert checked >= 100, checked
 def test_the_controllers_decisions_are_those_of_its_margins(small):
     """SafetyController.decide with the lead and the look-ahead against the rule written out
     on whole evaluations: take over unless the present margin, the margin at the predicted
@@ -407,12 +433,15 @@ def energy_pilot_rows(small, tmp_path_factory):
     return out
 
 
-@pytest.mark.xfail(strict=True, reason=(
+SAMPLED_GAP = pytest.mark.xfail(strict=True, reason=(
     "measured on this coarse energy-aware envelope (terminal march below 120 ft, wings level below 20 ft): of these "
-    "12 starts the controller lands 9 under sampled winds and 9 under the worst-case wind (of runs 0 to 29: 22 and 23 "
-    "of 30), the misses in x and the sink rate; quickstart.toml lands 24 of 24, careless-pilot.toml 197 of "
-    "200 and 189 under the worst-case wind (README, 'What the envelope does not yet do')"))
-@pytest.mark.parametrize("wind", ["sampled", "worst-case"])
+    "12 starts the controller lands 9 under sampled winds (misses x 2, sink rate with x 1) and all 12 under the "
+    "worst-case wind (9 and 9 before the plan's tie counted a dive as -10 deg, stop 22); quickstart.toml lands 24 of "
+    "24, careless-pilot.toml 198 of 200 and 192 under the worst-case wind (README, 'What the envelope does not yet "
+    "do')"))
+
+
+@pytest.mark.parametrize("wind", [pytest.param("sampled", marks=SAMPLED_GAP), "worst-case"])
 def test_pilot_inside_the_energy_aware_envelope_with_the_controller_lands(energy_pilot_rows, wind):
     assert_every_inside_run_landed(energy_pilot_rows[wind, True], 0.01)
 
