@@ -3,10 +3,11 @@
 numba cannot cache a function that receives jitted functions as arguments or through a closure
 (the cache key changes every process), so the solver clones the template's code with its free
 names (``HAM``, ``DISS``, ...) bound to the system's compiled functions as globals, under a name
-derived from a hash of the sources involved. The cache files land in ``reach/__pycache__`` and a
-change to the reach package or to a bound function's module gives a new name, hence a recompile;
-a change to a helper a system imports from another module is not seen, so clear ``__pycache__``
-after editing one.
+derived from a hash of the sources involved. A change to the reach package or to a bound
+function's module gives a new name, hence a recompile. The cache files land where numba caches:
+``reach/__pycache__`` by default, where a change to a helper a system imports from another module
+is not seen (clear ``__pycache__`` after editing one); with testbed imported first, in its folder
+per content of the project's kernels (``testbed.compiled_cache``), which does see it.
 """
 
 import hashlib

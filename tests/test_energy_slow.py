@@ -149,6 +149,8 @@ def test_the_compiled_look_ahead_is_the_steps_and_the_reading_one_by_one(small):
         for threshold in thresholds:
             assert controller._nominal_clear(s, *command, wind, threshold) == (margin > threshold), (s, threshold)
     assert checked >= 100, checked
+
+
 def test_the_controllers_decisions_are_those_of_its_margins(small):
     """SafetyController.decide with the lead and the look-ahead against the rule written out
     on whole evaluations: take over unless the present margin, the margin at the predicted
@@ -513,31 +515,35 @@ def test_where_no_pseudo_control_meets_the_limits_the_plan_is_the_hardest_flare(
 
 def test_the_plan_nearest_the_actual_attitude_keeps_the_margin(small):
     """energy_read.PLAN_TIE: given the actual bank, the plan is the pseudo-control within
-    the tie of the best nearest the vehicle's bank and flight-path angle
-    (|bank - actual| + PLAN_TIE_GAMMA_WEIGHT |gamma - actual|); the value read (the
-    margin) is the best's either way. Checked at random low states against the plan read
-    without a bank (the best): the same value, a plan no further from the attitude, a
-    different bank somewhere and, somewhere, the best's bank with a gamma nearer the
-    vehicle's (the flight-path part of the tie)."""
+    the tie of the best nearest the vehicle's bank and flight-path angle, the latter taken
+    as no steeper than PLAN_TIE_STEEPEST_RAD (|bank - actual| + PLAN_TIE_GAMMA_WEIGHT
+    |gamma - max(actual, steepest)|); the value read (the margin) is the best's either way.
+    Checked at random low states, diving ones among them, against the plan read without a
+    bank (the best): the same value, a plan no further from the attitude so measured, a
+    different bank somewhere, somewhere the best's bank with a gamma nearer the vehicle's
+    (the flight-path part of the tie), and diving states whose plan is not the best's."""
     _problem, env, _path, _file = small
     args = envelope.energy_read_args(env)
     rng = np.random.default_rng(12)
-    plain, near, bank_changed, gamma_nearer = np.zeros(4), np.zeros(4), 0, 0
-    w = energy_read.PLAN_TIE_GAMMA_WEIGHT
-    for _ in range(400):
+    plain, near, bank_changed, gamma_nearer, steep_tied = np.zeros(4), np.zeros(4), 0, 0, 0
+    w, steepest = energy_read.PLAN_TIE_GAMMA_WEIGHT, energy_read.PLAN_TIE_STEEPEST_RAD
+    for k in range(600):
         h = rng.uniform(25.0, 1500.0)
+        gamma = rng.uniform(-8.0, -2.0) if k % 3 else rng.uniform(-25.0, -10.0)
         s = np.array([h, rng.uniform(-8.0, -3.0) * h, rng.uniform(-300.0, 300.0), rng.uniform(180.0, 215.0) * FPS_PER_KT,
-                      math.radians(rng.uniform(-8.0, -2.0)), rng.uniform(-0.3, 0.3)])
+                      math.radians(gamma), rng.uniform(-0.3, 0.3)])
         bank = math.radians(rng.choice([-60.0, -30.0, 0.0, 30.0, 60.0]))
         v_plain, _on = energy_read.read(s, *args, plain)
         v_near, _on = energy_read.read(s, *args, near, bank)
         assert v_near == v_plain
-        d_near = abs(near[1] - bank) + w * abs(near[0] - s[4])
-        d_plain = abs(plain[1] - bank) + w * abs(plain[0] - s[4])
-        assert d_near <= d_plain + 1e-12
+        reference = max(s[4], steepest)
+        d_near = abs(near[1] - bank) + w * abs(near[0] - reference)
+        d_plain = abs(plain[1] - bank) + w * abs(plain[0] - reference)
+        assert d_near <= d_plain + 1e-12, (s, near, plain)
         bank_changed += near[1] != plain[1]
         gamma_nearer += near[1] == plain[1] and abs(near[0] - s[4]) < abs(plain[0] - s[4])
-    assert bank_changed > 0 and gamma_nearer > 0
+        steep_tied += s[4] < steepest and not np.array_equal(near, plain)
+    assert bank_changed > 0 and gamma_nearer > 0 and steep_tied > 0, (bank_changed, gamma_nearer, steep_tied)
 
 
 def test_the_plans_lift_is_sized_for_the_actual_bank(small):
