@@ -390,11 +390,10 @@ class SafetyController:
         self.policy = Policy(envelope, problem, source)
         self._envelope, self._source = envelope, source
         # an energy-aware envelope's look-ahead in one compiled call (_held_margin_exceeds):
-        # its fast-value sign, reading arguments and scratch buffers of its own
+        # Envelope.margin_exceeds's reading arguments, with scratch buffers of its own
         self._held = None
         if source != "6d" and self.policy._speed_axis:
-            self._held = (1.0 if _mode(envelope.fast) == "max" else -1.0, self.policy._energy, np.empty(6),
-                          np.empty(4))
+            self._held = (envelope._fast_sign, envelope._energy_args, np.empty(6), np.empty(4))
         self.interventions = []
         self.intervening = False
         self._state = np.empty(6)
