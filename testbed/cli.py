@@ -92,11 +92,20 @@ def build_parser():
     view = sub.add_parser("view", help="open a rerun recording (.rrd) in the rerun viewer")
     view.add_argument("file", help="the .rrd file")
     view.set_defaults(run=_view)
+    keys = sub.add_parser("scenario-keys", help="print every scenario key: its section, type, default, allowed values and meaning")
+    keys.set_defaults(run=_scenario_keys)
     rec = sub.add_parser("recover", help="rewrite the readable messages of a truncated or damaged MCAP file (e.g. a killed run's .part) into a new, valid MCAP file")
     rec.add_argument("file", help="the damaged MCAP file")
     rec.add_argument("--out", help="the new file (default <name>.recovered.mcap beside it)")
     rec.set_defaults(run=_recover)
     return parser
+
+
+def _scenario_keys(_args):
+    from testbed.scenario import schema_text
+
+    print(schema_text())
+    return 0
 
 
 def _recover(args):

@@ -37,6 +37,19 @@ def _f(default, lo, hi, doc):
     return Key("float", default, (lo, hi), doc)
 
 
+# The defaults of [envelope] slow_speed_axis and gamma_state_below_ft and [controller]
+# look_ahead_s follow the formulation (None in SCHEMA; filled by _fill_dependent_defaults):
+# a reach-avoid scenario that leaves them out gets the configuration the campaigns measured
+# best, not the one that lands least. careless-pilot.toml (200 runs, seed 11, docs/
+# envelope.md and docs/controller.md): the V-free slow problem lands 35; the energy-aware one
+# 198 with the terminal march below 120 ft (144 before it and the plan's bank rules); its
+# controller lands 6, 105, 121 and 126 with look-aheads of 0, 2, 3 and 4 s (3 s, as the
+# shipped scenarios: 4 s landed 5 more, inside the noise of 200 runs, and took 1.5 s more
+# of each flight from the pilot).
+ENERGY_GAMMA_STATE_BELOW_FT = 120.0
+ENERGY_LOOK_AHEAD_S = 3.0
+
+
 SCHEMA = {
     "": {
         "name": Key("str", "", (), "a short name for the scenario (defaults to the file name)"),
@@ -92,8 +105,8 @@ SCHEMA = {
         "gamma_stretch_centre_deg": _f(-2.0, -60.0, 60.0, "where the gamma stretch is finest (a touchdown glide angle)"),
         "flare_hold_s": _f(8.0, 0.0, 120.0, "reach-avoid slow problem: besides quasi-steady glides, a descending (V, gamma) of the fast safe set is a pseudo-control where it reaches the ground within this time (a flare is held for seconds, not for the slow time scale)"),
         "flare_min_sink_fps": _f(8.0, 0.0, 100.0, "reach-avoid slow problem: the flare pseudo-controls sink at least this fast (a floating flare at gamma near 0 is left out: conservative, and it keeps the slow march's numerical dissipation, which grows with the fastest ground speed per foot of descent, in check)"),
-        "slow_speed_axis": Key("bool", False, (), "reach-avoid slow problem: carry the airspeed V as a state of the slow problem (testbed.energy_slow: (x, y, psi, V) marched in height, flight-path and bank pseudo-controls, the drag evolving V), so that the slow value accounts for the energy the distance to go can dissipate; false: V is a free pseudo-control (the quasi-steady glides and flare pairs)"),
-        "gamma_state_below_ft": _f(0.0, 0.0, 2000.0, "energy-aware slow problem (slow_speed_axis): below this height the flight-path angle is a state of the march too (testbed.energy_terminal: (x, y, psi, V, gamma), target gamma flown by the controller's law), so the plan pulls up in the time the vehicle needs instead of switching gamma for free at each band top; 0 = off"),
+        "slow_speed_axis": Key("bool", None, (), "reach-avoid slow problem: carry the airspeed V as a state of the slow problem (testbed.energy_slow: (x, y, psi, V) marched in height, flight-path and bank pseudo-controls, the drag evolving V), so that the slow value accounts for the energy the distance to go can dissipate; false: V is a free pseudo-control (the quasi-steady glides and flare pairs). Default: true with formulation 'reach-avoid', false with 'paper' (its SUPMIN slow problem has no V axis)"),
+        "gamma_state_below_ft": _f(None, 0.0, 2000.0, "energy-aware slow problem (slow_speed_axis): below this height the flight-path angle is a state of the march too (testbed.energy_terminal: (x, y, psi, V, gamma), target gamma flown by the controller's law), so the plan pulls up in the time the vehicle needs instead of switching gamma for free at each band top; 0 = off. Default: " f"{ENERGY_GAMMA_STATE_BELOW_FT:g} with the energy-aware slow problem (slow_speed_axis and reach-avoid), else 0"),
         "wings_level_below_ft": _f(40.0, 0.0, 2000.0, "energy-aware slow problem (slow_speed_axis): a band of the march that ends below this height is flown wings level: wing-tip clearance (a tip is below the gear beyond about 36 deg of bank), and the inner loop needs about 1.2 s to roll out of 60 deg, 20 to 35 ft on the final"),
         "band_fraction": _f(0.4, 0.01, 1.0, "reach-avoid slow problem: the height march's bands are at most this fraction of the height (and at least 20 ft); each band holds its control and costs one interpolation"),
         "scheme": Key("str", "weno5", ("first_order", "eno2", "eno3", "weno5"), "upwind scheme of the fast and slow problems"),
@@ -143,7 +156,7 @@ SCHEMA = {
         "margin": _f(0.05, 0.0, 1.0, "take over when the state's envelope margin (dimensionless) falls below this"),
         "hysteresis": _f(0.02, 0.0, 1.0, "hand back only when the margin is above margin + hysteresis"),
         "lead_s": _f(0.6, 0.0, 5.0, "the attitude loop's latency the controller compensates: it commands the optimal control at the state predicted this far ahead with the present attitude, and takes over when the margin there or now is below its margin"),
-        "look_ahead_s": _f(0.0, 0.0, 30.0, "also take over when the margin is below the threshold where the nominal command, held this long from the lead's predicted state, would take the vehicle (0: off)"),
+        "look_ahead_s": _f(None, 0.0, 30.0, "also take over when the margin is below the threshold where the nominal command, held this long from the lead's predicted state, would take the vehicle (0: off). Default: " f"{ENERGY_LOOK_AHEAD_S:g} on an energy-aware envelope ([envelope] slow_speed_axis and reach-avoid), else 0"),
     },
     "sim": {
         "rate_hz": _f(120.0, 30.0, 2000.0, "JSBSim integration rate"),
@@ -192,6 +205,46 @@ class Scenario:
     envelope: dict
     raw: dict
     tls_files: dict = field(default_factory=dict)  # [cluster] keys given, as absolute paths
+
+
+
+def _fill_dependent_defaults(out):
+    """Fill the keys left None by validate's defaults (see ENERGY_GAMMA_STATE_BELOW_FT)."""
+    e, c = out["envelope"], out["controller"]
+    if e["slow_speed_axis"] is None:
+        e["slow_speed_axis"] = e["formulation"] == "reach-avoid"
+    energy = e["slow_speed_axis"] and e["formulation"] == "reach-avoid"
+    if e["gamma_state_below_ft"] is None:
+        e["gamma_state_below_ft"] = ENERGY_GAMMA_STATE_BELOW_FT if energy else 0.0
+    if c["look_ahead_s"] is None:
+        c["look_ahead_s"] = ENERGY_LOOK_AHEAD_S if energy else 0.0
+
+
+def schema_text():
+    """Every scenario key as `glideback scenario-keys` prints it: per section, the key, its
+    type, default and allowed values, and what it means."""
+    lines = []
+    for section, keys in SCHEMA.items():
+        lines.append(f"[{section}]" if section else "(top level)")
+        for key, spec in keys.items():
+            if spec.default is None:
+                default = "(depends on other keys: the last sentence below)"
+            elif spec.kind == "bool":
+                default = str(spec.default).lower()
+            else:
+                default = repr(spec.default) if spec.kind == "str" else str(spec.default)
+            if spec.kind in ("float", "int"):
+                allowed = f" in [{spec.allowed[0]:g}, {spec.allowed[1]:g}]"
+            elif spec.kind.startswith("grid"):
+                allowed = f", {spec.kind[4:]} sizes in [{spec.allowed[0]}, {spec.allowed[1]}]"
+            elif spec.allowed:
+                allowed = f", one of {', '.join(map(repr, spec.allowed))}"
+            else:
+                allowed = ""
+            lines.append(f"  {key} = {default}  ({spec.kind}{allowed})")
+            lines.append(f"      {spec.doc}")
+        lines.append("")
+    return "\n".join(lines)
 
 
 def _check_value(path, where, key, spec, value):
@@ -263,6 +316,7 @@ def validate(data, path):
     for section, keys in SCHEMA.items():
         for key, spec in keys.items():
             out[section].setdefault(key, spec.default)
+    _fill_dependent_defaults(out)
     return out
 
 
@@ -358,6 +412,10 @@ def load(path):
         raise InputError(f"{path}: [guidance] rate_hz = {v['guidance']['rate_hz']:g}: expected a divisor of "
                          f"[sim] rate_hz = {v['sim']['rate_hz']:g}")
     e = v["envelope"]
+    if e["slow_speed_axis"] and e["formulation"] != "reach-avoid":
+        raise InputError(f"{path}: [envelope] slow_speed_axis = true: the energy-aware slow problem is a "
+                         f"reach-avoid march; expected false with formulation {e['formulation']!r} "
+                         "(its default there)")
     if e["gamma_state_below_ft"] > 0.0 and not (e["slow_speed_axis"] and e["formulation"] == "reach-avoid"):
         raise InputError(f"{path}: [envelope] gamma_state_below_ft = {e['gamma_state_below_ft']:g}: the terminal "
                          "march extends the energy-aware slow problem; expected slow_speed_axis = true and "

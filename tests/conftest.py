@@ -13,6 +13,7 @@ min_x_ft = -12000.0
 max_x_ft = 3000.0
 max_abs_y_ft = 5000.0
 [envelope]
+slow_speed_axis = false
 fast_grid = [19, 19, 19]
 slow_grid = [13, 33, 25, 48]
 position_stretch_ft = 200.0

@@ -22,3 +22,20 @@ def test_version_and_help(capsys):
 def test_console_script_is_installed():
     out = subprocess.run(["glideback", "--version"], capture_output=True, text=True, check=True).stdout
     assert out.startswith("glideback ")
+
+
+def test_scenario_keys_lists_every_key_with_its_default_and_meaning(capsys):
+    """`glideback scenario-keys` is the reference for scenario files: every section and key
+    of the schema, with its default (or the rule it follows) and its meaning."""
+    from testbed.scenario import SCHEMA
+
+    assert main(["scenario-keys"]) == 0
+    out = capsys.readouterr().out
+    for section, keys in SCHEMA.items():
+        assert (f"[{section}]" if section else "(top level)") in out
+        for key, spec in keys.items():
+            line = next(line for line in out.splitlines() if line.startswith(f"  {key} = "))
+            assert ("depends on other keys" in line) == (spec.default is None), line
+            assert spec.doc in out
+    assert "  max_sink_fps = 20.0  (float in [0, 100])" in out
+    assert "  formulation = 'reach-avoid'  (str, one of 'reach-avoid', 'paper')" in out

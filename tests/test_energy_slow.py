@@ -24,7 +24,7 @@ from conftest import COARSE_SCENARIO, assert_every_inside_run_landed  # noqa: E4
 
 # the coarse test grid (about 25 s single-threaded): smaller slow grids leave it empty, and
 # so does the default wings_level_below_ft of 40 ft on this grid (scenarios/coarse-test-energy.toml)
-SMALL = COARSE_SCENARIO.replace("[envelope]\n", "[envelope]\nslow_speed_axis = true\ngamma_state_below_ft = 120.0\n"
+SMALL = COARSE_SCENARIO.replace("slow_speed_axis = false\n", "slow_speed_axis = true\ngamma_state_below_ft = 120.0\n"
                                 "wings_level_below_ft = 20.0\n")
 
 

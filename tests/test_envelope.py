@@ -104,6 +104,7 @@ min_x_ft = -6000.0
 max_x_ft = 2000.0
 max_abs_y_ft = 3000.0
 [envelope]
+slow_speed_axis = false
 fast_grid = [11, 11, 11]
 slow_grid = [9, 9, 9, 8]
 scheme = "first_order"

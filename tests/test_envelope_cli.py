@@ -20,6 +20,7 @@ min_x_ft = -6000.0
 max_x_ft = 2000.0
 max_abs_y_ft = 2000.0
 [envelope]
+slow_speed_axis = false
 fast_grid = [10, 10, 10]
 slow_grid = [8, 10, 8, 8]
 max_horizon_s = 60.0

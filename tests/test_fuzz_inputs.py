@@ -38,6 +38,7 @@ min_x_ft = -6000
 max_x_ft = 2000
 max_abs_y_ft = 3000
 [envelope]
+slow_speed_axis = false
 fast_grid = [9, 9, 9]
 slow_grid = [9, 9, 9, 8]
 scheme = "first_order"

@@ -25,6 +25,7 @@ min_x_ft = -5000.0
 max_x_ft = 1000.0
 max_abs_y_ft = 1200.0
 [envelope]
+slow_speed_axis = false
 formulation = "reach-avoid"
 fast_grid = [19, 19, 19]
 slow_grid = [11, 15, 13, 12]

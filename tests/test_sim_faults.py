@@ -29,6 +29,7 @@ max_abs_y_ft = 10000
 min_speed_kt = 80
 max_speed_kt = 500
 [envelope]
+slow_speed_axis = false
 fast_grid = [9, 9, 9]
 slow_grid = [9, 9, 9, 8]
 scheme = "first_order"
