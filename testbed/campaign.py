@@ -388,9 +388,10 @@ def _worker_fly(k):
         w["track"].write_text(str(k))  # read by the parent only if this process dies
         doomed = _test_kill_armed(k, w["out_dir"])
         result = _fly_one(w["scn"], w["env"], w["env_path"], w["out_dir"], k, w["scn"].raw["logging"]["rerun"])
-        w["flying"] = False
     except Terminated:  # the log is finalised by now: die of the signal, as the pool expects
         _die(signal.SIGTERM)
+    finally:  # a run that raised (no start could be drawn) leaves the worker idle too
+        w["flying"] = False
     if doomed:
         _sigkill()
     return result

@@ -1034,10 +1034,40 @@ def cache_dir():
     return Path(os.environ.get("GLIDEBACK_CACHE") or Path.home() / ".cache" / "glideback")
 
 
+MIN_BOX_NODES = 3  # slow-grid nodes across the touchdown box, along x and along y, at the least
+
+
+def unresolved_box(problem):
+    """A warning (str) when a reach-avoid slow grid places fewer than MIN_BOX_NODES nodes
+    across the touchdown box along x or y, else None. Its target is the box at h = 0, and
+    a grid that does not resolve the box has a (nearly) empty capture basin: the schema's
+    default slow grid, 30 points over +-10,000 ft with a 500 ft stretch, has 1 and 1, and
+    22 of its 10 million nodes are inside; quickstart.toml's has 5 and 3, the coarse test
+    grid 3 and 3."""
+    if problem.spec["formulation"] != "reach-avoid":
+        return None
+    names = ("h", "x", "y", "psi")
+    grid, maps = slow_grid(problem, True), stretches(problem, names, True)
+    td = problem.touchdown
+    counts = [int(np.count_nonzero(np.abs(to_physical(grid.coordinate_vectors[k], *maps[k])) <= half))
+              for k, half in ((1, td.x_half_ft), (2, td.y_half_ft))]
+    if min(counts) >= MIN_BOX_NODES:
+        return None
+    return (f"warning: the slow grid {tuple(problem.spec['slow_grid'])} has {counts[0]} node(s) along x and "
+            f"{counts[1]} along y inside the touchdown box (|x| <= {td.x_half_ft:g} ft, |y| <= {td.y_half_ft:g} "
+            f"ft), fewer than {MIN_BOX_NODES}: the target is not resolved and the envelope will be (nearly) "
+            "empty. Refine [envelope] slow_grid, or concentrate its nodes at the box with a smaller "
+            "position_stretch_ft (quickstart.toml: slow_grid = [31, 51, 37, 72], 200 ft, 5 and 3 nodes)")
+
+
 def compute_or_load(problem, cache_dir, progress=print):
     """The envelope for `problem` from `cache_dir/envelope-<key>.npz` when that file exists,
     is intact and matches; otherwise computed and saved there. A corrupted cache file is
-    reported and replaced. Returns (envelope, path, loaded_from_cache)."""
+    reported and replaced. A grid that does not resolve the touchdown box is reported
+    (unresolved_box) either way. Returns (envelope, path, loaded_from_cache)."""
+    warning = unresolved_box(problem)
+    if warning is not None:
+        progress(warning)
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
     key = problem.key()

@@ -18,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+import types
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -567,7 +568,7 @@ def test_bad_scenario_is_refused_before_anything_is_written(tmp_path, case, caps
     assert key in capsys.readouterr().err and not out.exists()
 
 
-def test_run_setup_errors_leave_no_output_folder(setup, tmp_path, cache):
+def test_run_setup_errors_leave_no_output_folder(setup, tmp_path, cache, capfd):
     path = tmp_path / "sixd.toml"
     path.write_text(SCENARIO.replace("enabled = false", "enabled = true\nsource = \"6d\""))
     with pytest.raises(InputError, match=r"\[controller\] source"):
@@ -576,9 +577,28 @@ def test_run_setup_errors_leave_no_output_folder(setup, tmp_path, cache):
     # Found only by trying to draw a start: the campaign stops and leaves no folder behind.
     path.write_text(SCENARIO.replace('distribution = "box"', 'distribution = "inside"\nmargin = 0.9\nmax_draws = 100'))
     for workers in (1, 2):
+        capfd.readouterr()
         with pytest.raises(InputError, match=r"\[initial\] max_draws"):
             run_campaign(path, tmp_path / "out", workers=workers, **QUIET)
         assert not (tmp_path / "out").exists()
+        assert "Traceback" not in capfd.readouterr().err
+
+
+def test_a_worker_whose_run_raised_is_not_left_flying(tmp_path, monkeypatch):
+    """A run that raises (no initial state can be drawn) leaves its worker idle, not
+    marked as flying: else the pool's stop (SIGTERM) raises Terminated out of the worker's
+    wait for its next run, a traceback on the campaign's stderr (seen with 2 workers on
+    a scenario whose envelope is empty)."""
+    def raising(*_args, **_kwargs):
+        raise InputError("no initial state")
+
+    monkeypatch.setattr(campaign, "_fly_one", raising)
+    scn = types.SimpleNamespace(raw={"logging": {"rerun": False}})
+    monkeypatch.setattr(campaign, "_WORKER", dict(scn=scn, env=None, env_path=None, out_dir=tmp_path,
+                                                  track=tmp_path / "track", flying=False, stop=0))
+    with pytest.raises(InputError):
+        campaign._worker_fly(3)
+    assert campaign._WORKER["flying"] is False
 
 
 def test_folders_that_cannot_take_the_campaign(setup, tmp_path):

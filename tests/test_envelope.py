@@ -139,6 +139,30 @@ def test_cache_reuses_only_a_matching_intact_envelope(tmp_path):
     assert envelope.load(file).meta["key"] == problem.key()  # replaced by a good one
 
 
+def test_a_slow_grid_that_does_not_resolve_the_touchdown_box_is_reported(tmp_path, coarse):
+    """The reach-avoid target is the box at h = 0: a slow grid with fewer than
+    MIN_BOX_NODES nodes across it along x or y is reported before any computing, and
+    whenever its envelope is loaded (the schema's default grid has 1 and 1)."""
+    _path, _scn, problem, _env, _file = coarse
+    assert envelope.unresolved_box(problem) is None  # 3 and 3
+    (tmp_path / "default.toml").write_text('name = "d"\n')
+    default = envelope.Problem.from_scenario(scenario.load(tmp_path / "default.toml"))
+    message = envelope.unresolved_box(default)
+    assert "slow grid (30, 30, 30, 30) has 1 node(s) along x and 1 along y" in message, message
+    assert "slow_grid" in message and "position_stretch_ft" in message
+    (tmp_path / "paper.toml").write_text('name = "p"\n[envelope]\nformulation = "paper"\n')
+    paper = envelope.Problem.from_scenario(scenario.load(tmp_path / "paper.toml"))
+    assert envelope.unresolved_box(paper) is None  # viability with cones: not a capture basin of the box
+    (tmp_path / "tiny.toml").write_text(TINY)
+    tiny = envelope.Problem.from_scenario(scenario.load(tmp_path / "tiny.toml"))
+    expected = envelope.unresolved_box(tiny)
+    assert expected is not None
+    for loaded in (False, True):
+        messages = []
+        _env, _file, was_loaded = envelope.compute_or_load(tiny, tmp_path / "cache", progress=messages.append)
+        assert was_loaded is loaded and messages[0] == expected
+
+
 @pytest.mark.xfail(strict=True, reason="known gap (README, 'What the envelope does not yet do'): the decomposition's "
                    "combined command lands 30 of 40 inside starts of this grid within every limit against the "
                    "worst-case wind and 7 of 40 in calm air (benchmarks/consistency.py); most of the rest touch down "
