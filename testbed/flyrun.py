@@ -277,8 +277,9 @@ def _loop(s, sim, record, guidance, controller, wind, worst, writer, wall0):
                 sim.set_wind(*wind(state[0]))
             nominal_alpha, nominal_bank = guidance(sample)
             if filtering:
-                alpha, bank, now_intervening, margin = decide(t, state, nominal_alpha, nominal_bank,
-                                                              (sample.alpha, sample.bank), sample.wind)
+                attitude = (sample.alpha, sample.bank, sample.alpha_rate, sample.bank_rate)
+                alpha, bank, now_intervening, margin = decide(t, state, nominal_alpha, nominal_bank, attitude,
+                                                              sample.wind)
             else:
                 alpha, bank, now_intervening = nominal_alpha, nominal_bank, False
                 margin = float(envelope.margin(state, source))

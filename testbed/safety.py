@@ -355,6 +355,33 @@ def optimal_command(envelope, problem, state6, source="decomposition"):
 
 
 LOOK_AHEAD_STEP_S = 0.5  # RK4 step of the nominal look-ahead (s)
+PREDICTION_STEP_S = 0.05  # RK4 step of the lead's prediction (s): the loop's 3 rad/s poles well resolved
+
+
+@nb.njit(cache=True)
+def predict(pm, state, alpha, alpha_rate, bank, bank_rate, alpha_cmd, bank_cmd, wx, wy, lead_s, loop):
+    """The point mass lead_s (s) on from state while the attitude loop carries alpha and
+    bank (rad, rates rad/s) toward the commands held (rad), in the wind (wx, wy) ft/s.
+
+    loop: the Vehicle's attitude_loop (rlv.xml's inner loop: each angle accelerates at
+    k (command - angle) - c rate, clipped to +-limit rad/s^2). RK4 steps of at most
+    PREDICTION_STEP_S, each flown at the attitude of its middle; the loop is integrated in
+    two half steps (semi-implicit Euler) per step."""
+    n = max(1, int(math.ceil(lead_s / PREDICTION_STEP_S - 1e-9)))
+    dt = lead_s / n
+    for _ in range(n):
+        alpha_mid, bank_mid = alpha, bank
+        for half in range(2):
+            accel = min(max(loop[0] * (alpha_cmd - alpha) - loop[1] * alpha_rate, -loop[2]), loop[2])
+            alpha_rate += accel * 0.5 * dt
+            alpha += alpha_rate * 0.5 * dt
+            accel = min(max(loop[3] * (bank_cmd - bank) - loop[4] * bank_rate, -loop[5]), loop[5])
+            bank_rate += accel * 0.5 * dt
+            bank += bank_rate * 0.5 * dt
+            if half == 0:
+                alpha_mid, bank_mid = alpha, bank
+        state = rk4_step(pm, state, alpha_mid, bank_mid, wx, wy, dt)
+    return state
 
 
 class SafetyController:
@@ -365,10 +392,11 @@ class SafetyController:
     lead_s (s): the attitude loop's latency, compensated. A command acts only once the
     inner loop has moved alpha and bank to it (JSBSim's RLV: about 1.2 s to swing alpha
     across its box at its 1 rad/s^2 limit), while the point mass the envelope was computed
-    for turns at once. Given the vehicle's actual alpha, bank and wind, the controller
-    predicts the state lead_s ahead on the point mass with that attitude held (one RK4
-    step) and commands the envelope's optimal control *there*; it takes over when the
-    margin there or now is at or below the threshold. Where the prediction is below the
+    for turns at once. Given the vehicle's actual alpha, bank, their rates and the wind,
+    the controller predicts the state lead_s ahead on the point mass with the attitude
+    carried by the vehicle's inner loop toward the commands it last sent (predict; the
+    loop's gains from the aircraft file) and commands the envelope's optimal control
+    *there*; it takes over when the margin there or now is at or below the threshold. Where the prediction is below the
     runway (the last lead_s before touchdown) there is no plan there, and the command is
     the present state's optimum. lead_s = 0, or no actual attitude given, is the plain
     filter at the present state.
@@ -397,12 +425,15 @@ class SafetyController:
         self.interventions = []
         self.intervening = False
         self._state = np.empty(6)
+        self._loop = np.array(problem.vehicle.attitude_loop, dtype=np.float64)
+        self._sent = None  # the (alpha, bank) the last decision returned: what the inner loop tracks
 
     def decide(self, t_s, state6, nominal_alpha_rad, nominal_bank_rad, attitude=None, wind_fps=(0.0, 0.0)):
         """-> (alpha_cmd_rad, bank_cmd_rad, intervening, margin) at time t_s for the state
         (h, x, y, V, gamma, psi) in ft, ft/s, rad; margin (the present state's) NaN off the
-        grids. attitude: the vehicle's actual (alpha, bank) in rad and wind_fps its wind
-        (W_x, W_y), for the lead (class docstring)."""
+        grids. attitude: the vehicle's actual (alpha, bank) in rad, or (alpha, bank,
+        alpha_rate, bank_rate) with the inner loop's rates in rad/s (0 when left out), and
+        wind_fps its wind (W_x, W_y), for the lead (class docstring)."""
         s = self._state
         s[0], s[1], s[2], s[3], s[4], s[5] = state6
         # the threshold that applies now: taking over below margin, handing back above
@@ -413,7 +444,9 @@ class SafetyController:
             margin = self.policy.evaluated_margin(s)  # the present margin, logged
             if margin is None:
                 margin = self._envelope.margin(s, self._source)
-            ahead = rk4_step(self.policy._pm, s, attitude[0], attitude[1], wind_fps[0], wind_fps[1], self.lead_s)
+            ahead = predict(self.policy._pm, s, attitude[0], attitude[2] if len(attitude) > 2 else 0.0, attitude[1],
+                            attitude[3] if len(attitude) > 2 else 0.0, *(self._sent or attitude[:2]),
+                            wind_fps[0], wind_fps[1], self.lead_s, self._loop)
             # every test below only asks "above the threshold?", and runs only where the
             # ones before it passed: the margin at the predicted state, then the look-ahead
             # (it can only lower the margin); the command is evaluated only if it flies
@@ -432,9 +465,9 @@ class SafetyController:
         elif not self.intervening and not clear:
             self.intervening = True
             self.interventions.append((t_s, None))
-        if self.intervening:
-            return alpha, bank, True, margin
-        return nominal_alpha_rad, nominal_bank_rad, False, margin
+        sent = (alpha, bank) if self.intervening else (nominal_alpha_rad, nominal_bank_rad)
+        self._sent = sent
+        return sent[0], sent[1], self.intervening, margin
 
     def _nominal_clear(self, state, alpha_rad, bank_rad, wind_fps, threshold):
         """Whether the margin is above threshold where the nominal command held for

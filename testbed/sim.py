@@ -48,7 +48,7 @@ _READ = (
     "gear/unit[0]/AGL-ft", "gear/unit[1]/AGL-ft",
     "gear/unit[0]/WOW", "gear/unit[1]/WOW", "gear/unit[2]/WOW",
     "contact/unit[3]/WOW", "contact/unit[4]/WOW", "contact/unit[5]/WOW", "contact/unit[6]/WOW",
-    "simulation/sim-time-sec",
+    "simulation/sim-time-sec", "aero/alphadot-rad_sec", "fcs/bank-dot-rad_sec",
 )
 # Every contact point (main and nose gear, nose tip, tail, wing tips): their heights
 # above the ground decide whether a contact is possible within the next steps.
@@ -77,8 +77,10 @@ class Sample(NamedTuple):
     rad, rad (runway frame, V/gamma/psi air-relative); angles in rad; sink rate ft/s
     (positive down, ground-relative); xdot, ydot ground velocity (ft/s) in the runway
     frame; load factor nz in g; wind = (W_x, W_y) ft/s, the total wind JSBSim flies
-    (steady plus turbulence) in the runway frame. A NamedTuple: built at every guidance
-    step, it must be cheap."""
+    (steady plus turbulence) in the runway frame; alpha_rate and bank_rate (rad/s) are the
+    inner loop's own (JSBSim's aero/alphadot-rad_sec and the loop's fcs/bank-dot-rad_sec),
+    not differences of samples, which a step of the wind makes jump. A NamedTuple: built at
+    every guidance step, it must be cheap."""
 
     t: float
     state: np.ndarray
@@ -94,6 +96,8 @@ class Sample(NamedTuple):
     nose_wow: bool
     structure_contact: bool
     wind: tuple = (0.0, 0.0)
+    alpha_rate: float = 0.0
+    bank_rate: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -356,7 +360,7 @@ class RLVSim:
     def _sample(self, values):
         """The Sample of the values of the _READ properties, in their order."""
         (lat, lon, alt, vn, ve, vd, wn, we, wd, vt, alpha, bank, beta, nz, mach,
-         agl0, agl1, wow0, wow1, wow2, s3, s4, s5, s6, t) = values
+         agl0, agl1, wow0, wow1, wow2, s3, s4, s5, s6, t, alpha_rate, bank_rate) = values
         frame = self.frame
         x, y, _h = frame.position(lat, lon, alt)
         an, ae, ad = vn - wn, ve - we, vd - wd
@@ -366,7 +370,7 @@ class RLVSim:
         return Sample(t, np.array((agl0 if agl0 < agl1 else agl1, x, y, vt, gamma, psi)),
                       alpha, bank, beta, nz, mach, vd, vn * c + ve * s, -vn * s + ve * c,
                       wow0 > 0.5 or wow1 > 0.5, wow2 > 0.5, s3 + s4 + s5 + s6 > 0.5,
-                      (wn * c + we * s, -wn * s + we * c))
+                      (wn * c + we * s, -wn * s + we * c), alpha_rate, bank_rate)
 
     def _struck_part(self, values):
         """The name of the first structure contact point touching in the _READ values

@@ -28,6 +28,14 @@ _UNITS = {
 }
 _ROW_VAR = "aero/alpha-deg"
 _COLUMN_VAR = "velocities/mach"
+# The attitude-command inner loop's channels: each asks for the angular acceleration
+# k (command - angle) - c rate, clipped to +-limit (rad/s^2). The safety controller's lead
+# predicts the attitude with them (testbed.safety.predict), so they are read from the file
+# JSBSim flies: (function name, the angle and rate properties it must use).
+ATTITUDE_LOOP_FUNCTIONS = (
+    ("fcs/alpha-accel-cmd-rad_sec2", "fcs/alpha-cmd-rad", "aero/alpha-rad", "aero/alphadot-rad_sec"),
+    ("fcs/bank-accel-cmd-rad_sec2", "fcs/bank-cmd-rad", "fcs/bank-rad", "fcs/bank-dot-rad_sec"),
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,6 +59,7 @@ class Vehicle:
     mach_bp: np.ndarray
     CL: np.ndarray
     CD: np.ndarray
+    attitude_loop: tuple  # ATTITUDE_LOOP_FUNCTIONS' gains: (k 1/s^2, c 1/s, limit rad/s^2) for alpha, then bank
 
 
 def default_vehicle_path() -> Path:
@@ -99,6 +108,7 @@ def load_vehicle(path=None) -> Vehicle:
         mach_bp=mach_bp,
         CL=cl,
         CD=cd,
+        attitude_loop=tuple(v for channel in ATTITUDE_LOOP_FUNCTIONS for v in _loop_channel(root, path, *channel)),
     )
 
 
@@ -184,3 +194,28 @@ def _table(root, path, name):
     for array in (alpha, mach, values):
         array.flags.writeable = False
     return alpha, mach, values
+
+
+def _loop_channel(root, path, name, command, angle, rate):
+    """(k, c, limit) of the inner-loop function `name`, which must read
+    k (command - angle) - c rate clipped to [-limit, limit] (ATTITUDE_LOOP_FUNCTIONS)."""
+    expected = (f"expected <function><difference><product><value>k</value><difference><property>{command}"
+                f"</property><property>{angle}</property></difference></product><product><value>c</value>"
+                f"<property>{rate}</property></product></difference></function> and <clipto> -limit, limit")
+    fn = root.find(f"flight_control//fcs_function[@name='{name}']")
+    if fn is None:
+        raise InputError(f"{path}: missing <fcs_function name=\"{name}\"> in <flight_control> (the attitude "
+                         "loop the safety controller predicts with)")
+    products = fn.findall("function/difference/product")
+    props = [[(p.text or "").strip() for p in product.iter("property")] for product in products]
+    values = [product.find("value") for product in products]
+    lo, hi = fn.find("clipto/min"), fn.find("clipto/max")
+    if (len(products) != 2 or props != [[command, angle], [rate]] or None in values or lo is None or hi is None
+            or products[0].find("difference") is None):
+        raise InputError(f"{path}: <fcs_function name=\"{name}\">: {expected}")
+    k, c = (_number(v.text, path, f"{name} gain") for v in values)
+    low, high = _number(lo.text, path, f"{name} clipto min"), _number(hi.text, path, f"{name} clipto max")
+    if not (k > 0.0 and c > 0.0 and high > 0.0 and low == -high):
+        raise InputError(f"{path}: <fcs_function name=\"{name}\">: k = {k:g}, c = {c:g}, clipto [{low:g}, "
+                         f"{high:g}]: expected k, c > 0 and a clip symmetric about 0")
+    return k, c, high

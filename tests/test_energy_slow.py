@@ -160,14 +160,16 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
     inside (a steady glide command), outside and on the last 140 ft (random commands), so
     that it takes over and hands back, the terminal value is read and predictions fall
     below the runway; half of the decisions follow a worst_wind at the same state, as in the
-    worst-case wind mode. This coarse envelope is shallow (margins up to about 0.02):
-    threshold 0, hysteresis 0.005."""
+    worst-case wind mode. The prediction carries the attitude (with random rates) toward
+    the command the decision before returned (safety.predict). This coarse envelope is
+    shallow (margins up to about 0.02): threshold 0, hysteresis 0.005."""
     from testbed.pointmass import rk4_step
-    from testbed.safety import Policy, SafetyController
+    from testbed.safety import Policy, SafetyController, predict
     problem, env, _path, _file = small
     controller = SafetyController(env, problem, 0.0, 0.005, lead_s=0.6, look_ahead_s=3.0)
     policy = Policy(env, problem)
-    pm = problem.point_mass()
+    pm, loop = problem.point_mass(), np.array(problem.vehicle.attitude_loop)
+    sent = None
     rng = np.random.default_rng(8)
     pool = rng.uniform([800.0, -10000.0, -300.0, 190 * FPS_PER_KT, math.radians(-12.0), -0.09],
                        [1800.0, -4000.0, 300.0, 230 * FPS_PER_KT, math.radians(-6.0), 0.09], (3000, 6))
@@ -188,7 +190,9 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
             nominal = (float(rng.uniform(0.0, 0.35)), float(rng.uniform(-1.0, 1.0)))
         wind = (5.0, -3.0)
         threshold = 0.005 if intervening else 0.0
-        ahead = rk4_step(pm, s, attitude[0], attitude[1], wind[0], wind[1], 0.6)
+        rates = tuple(rng.uniform(-0.3, 0.3, 2))
+        held = sent if sent is not None else attitude
+        ahead = predict(pm, s, attitude[0], rates[0], attitude[1], rates[1], *held, wind[0], wind[1], 0.6, loop)
         look = ahead
         for _ in range(6):
             look = rk4_step(pm, look, nominal[0], nominal[1], wind[0], wind[1], 0.5)
@@ -208,8 +212,9 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
         expected = (alpha, bank, True, margin) if intervening else (*nominal, False, margin)
         if rng.uniform() < 0.5:
             controller.worst_wind(s)
-        got = controller.decide(0.1 * k, s, *nominal, attitude, wind)
+        got = controller.decide(0.1 * k, s, *nominal, (*attitude, *rates), wind)
         assert _same(got, expected), (k, s, got, expected)
+        sent = expected[:2]
     assert controller.interventions == interventions
     assert flips >= 20 and 20 <= cleared <= 480 and below >= 5, (flips, cleared, below)
 
@@ -435,15 +440,15 @@ def energy_pilot_rows(small, tmp_path_factory):
     return out
 
 
-SAMPLED_GAP = pytest.mark.xfail(strict=True, reason=(
-    "measured on this coarse energy-aware envelope (terminal march below 120 ft, wings level below 20 ft): of these "
-    "12 starts the controller lands 9 under sampled winds (misses x 2, sink rate with x 1) and all 12 under the "
-    "worst-case wind (9 and 9 before the plan's tie counted a dive as -10 deg, stop 22); quickstart.toml lands 24 of "
-    "24, careless-pilot.toml 198 of 200 and 192 under the worst-case wind (README, 'What the envelope does not yet "
-    "do')"))
+WORST_CASE_GAP = pytest.mark.xfail(strict=True, reason=(
+    "measured on this coarse energy-aware envelope (terminal march below 120 ft, wings level below 20 ft; margins up "
+    "to about 0.02): of these 12 starts the controller lands all 12 under sampled winds and 8 under the worst-case "
+    "wind (misses x, 101 to 120 ft long), since the lead predicts through the inner loop (stop 23; 9 and 12 before); "
+    "careless-pilot.toml lands 199 of 200 and 198 under the worst-case wind, 790 of 800 over seeds 11 and 12 (README, "
+    "'What the envelope does not yet do')"))
 
 
-@pytest.mark.parametrize("wind", [pytest.param("sampled", marks=SAMPLED_GAP), "worst-case"])
+@pytest.mark.parametrize("wind", ["sampled", pytest.param("worst-case", marks=WORST_CASE_GAP)])
 def test_pilot_inside_the_energy_aware_envelope_with_the_controller_lands(energy_pilot_rows, wind):
     assert_every_inside_run_landed(energy_pilot_rows[wind, True], 0.01)
 

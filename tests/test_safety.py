@@ -14,7 +14,7 @@ import reach
 from testbed import envelope, queries, scenario
 from testbed.pointmass import derivatives, lift_drag_gravity
 from testbed.rlv_systems import SlowRLV
-from testbed.safety import GAMMA_GAIN_PER_S, Policy, SafetyController, optimal_command
+from testbed.safety import GAMMA_GAIN_PER_S, Policy, SafetyController, optimal_command, predict
 from testbed.stretch import jacobian, to_physical
 
 SCENARIO = """
@@ -404,17 +404,17 @@ def test_bad_sources_are_refused(setup):
 
 def test_the_lead_commands_the_optimum_ahead_and_takes_over_on_the_margin_ahead(setup):
     """lead_s: the command is the optimum at the state the point mass reaches lead_s ahead
-    with the actual attitude held, and the controller takes over where the margin now is
+    with the attitude carried by the inner loop (predict: at a first decision, at rest on
+    the attitude, it holds it), and the controller takes over where the margin now is
     above its threshold but the margin there is not (while the plain filter passes)."""
-    from testbed.pointmass import rk4_step
-
     env, problem, policy = setup
-    lead, pm = 0.6, problem.point_mass()
+    lead, pm, loop = 0.6, problem.point_mass(), np.array(problem.vehicle.attitude_loop)
     rng = np.random.default_rng(11)
     states = _states(problem, rng, 3000)
     attitude = (0.0, math.radians(60.0))  # a hard banked push-over held by the inner loop
     now = env.margin(states)
-    ahead = np.array([rk4_step(pm, s, *attitude, 0.0, 0.0, lead) for s in states])
+    ahead = np.array([predict(pm, s, attitude[0], 0.0, attitude[1], 0.0, *attitude, 0.0, 0.0, lead, loop)
+                      for s in states])
     later = np.array([policy.evaluate(a)[2] for a in ahead])
     falling = np.flatnonzero(np.isfinite(now) & np.isfinite(later) & (now - later > 0.05))
     assert falling.size >= 3, falling.size
@@ -437,10 +437,8 @@ def test_the_lead_flies_the_present_command_where_it_predicts_below_the_runway(s
     """lead_s near the ground: where the attitude held for lead_s would take the point mass
     below the runway there is no plan at the predicted state, so the command is the
     present state's optimum (the margin and the takeover are unchanged)."""
-    from testbed.pointmass import rk4_step
-
     env, problem, policy = setup
-    lead, pm = 0.6, problem.point_mass()
+    lead, pm, loop = 0.6, problem.point_mass(), np.array(problem.vehicle.attitude_loop)
     attitude = (math.radians(5.0), 0.0)
     rng = np.random.default_rng(13)
     checked = 0
@@ -448,7 +446,7 @@ def test_the_lead_flies_the_present_command_where_it_predicts_below_the_runway(s
         s = np.array([rng.uniform(2.0, 12.0), rng.uniform(-600.0, 0.0), rng.uniform(-50.0, 50.0),
                       rng.uniform(170.0, 210.0) * 1.6878098571, math.radians(rng.uniform(-6.0, -3.0)),
                       rng.uniform(-0.1, 0.1)])
-        ahead = rk4_step(pm, s, *attitude, 0.0, 0.0, lead)
+        ahead = predict(pm, s, attitude[0], 0.0, attitude[1], 0.0, *attitude, 0.0, 0.0, lead, loop)
         if not (ahead[0] < 0.0 and np.isfinite(env.margin(s))):
             continue
         ctl = SafetyController(env, problem, 10.0, 0.02, lead_s=lead)  # above any margin: it flies
@@ -476,7 +474,8 @@ def test_the_look_ahead_takes_over_where_the_nominal_command_would_leave(setup):
             s = rk4_step(pm, s, *nominal, 0.0, 0.0, seconds / steps)
         return s
 
-    ahead = [flown(s, lead, 1) for s in states]
+    loop = np.array(problem.vehicle.attitude_loop)
+    ahead = [predict(pm, s, attitude[0], 0.0, attitude[1], 0.0, *attitude, 0.0, 0.0, lead, loop) for s in states]
     now, at_lead = env.margin(states), env.margin(np.array(ahead))
     later = env.margin(np.array([flown(a, horizon, 6) for a in ahead]))
     drop = np.minimum(now, at_lead) - later
@@ -491,3 +490,73 @@ def test_the_look_ahead_takes_over_where_the_nominal_command_would_leave(setup):
         assert intervening and (alpha, bank) == policy.evaluate(ahead[k])[:2]
     with pytest.raises(ValueError, match="look_ahead_s"):
         SafetyController(env, problem, 0.0, 0.02, lead_s=lead, look_ahead_s=-1.0)
+
+
+def test_the_prediction_is_the_point_mass_flown_with_the_inner_loop(setup):
+    """safety.predict against an independent reference: scipy's adaptive integration of the
+    point mass coupled with the inner loop (each angle accelerating at k (command - angle)
+    - c rate, clipped), from random states, attitudes, rates, commands and winds."""
+    from scipy.integrate import solve_ivp
+
+    from testbed.pointmass import rhs
+
+    _env, problem, _policy = setup
+    pm, loop = problem.point_mass(), np.array(problem.vehicle.attitude_loop)
+    k_a, c_a, max_a, k_m, c_m, max_m = loop
+    rng = np.random.default_rng(21)
+    worst = np.zeros(6)
+    for _ in range(20):
+        s = np.array([rng.uniform(300.0, 1000.0), rng.uniform(-5000.0, 0.0), rng.uniform(-500.0, 500.0),
+                      rng.uniform(200.0, 280.0) * 1.6878098571, math.radians(rng.uniform(-15.0, -3.0)),
+                      rng.uniform(-0.3, 0.3)])
+        a, a_rate, b, b_rate = rng.uniform(0.0, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-0.8, 0.8), rng.uniform(-0.5, 0.5)
+        a_cmd, b_cmd = rng.uniform(0.0, 0.35), rng.uniform(-1.0, 1.0)
+        wx, wy = rng.uniform(-20.0, 20.0, 2)
+
+        def coupled(_t, z):
+            accel_a = min(max(k_a * (a_cmd - z[6]) - c_a * z[7], -max_a), max_a)
+            accel_m = min(max(k_m * (b_cmd - z[8]) - c_m * z[9], -max_m), max_m)
+            return [*rhs(pm, z[:6], z[6], z[8], wx, wy), z[7], accel_a, z[9], accel_m]
+
+        ref = solve_ivp(coupled, (0.0, 0.6), [*s, a, a_rate, b, b_rate], rtol=1e-10, atol=1e-10,
+                        max_step=0.002).y[:6, -1]
+        got = predict(pm, s, a, a_rate, b, b_rate, a_cmd, b_cmd, wx, wy, 0.6, loop)
+        worst = np.maximum(worst, np.abs(got - ref))
+    # measured: 0.12, 0.03, 0.09 ft, 0.15 ft/s, 1.2e-3 and 0.9e-3 rad (the attitude of each
+    # 0.05 s step's middle held over it)
+    assert np.all(worst <= [0.3, 0.3, 0.3, 0.4, 3e-3, 3e-3]), worst
+
+
+def test_the_prediction_follows_jsbsim_where_the_attitude_held_does_not():
+    """The lead's prediction against JSBSim itself: 0.3 s into a step of the commands, the
+    state 0.6 s later from the actual attitude and the inner loop's rates (Sample.alpha_rate,
+    bank_rate) carried toward the commands, against the attitude held. The flight-path
+    angle and heading, which the envelope's margins turn on, come out several times closer
+    (measured: 0.6 to 1.1e-3 rad against 4 to 12e-3 in gamma, 0.3 to 0.5e-3 against 6.5 to
+    19e-3 in psi). The height is not compared: JSBSim's is the main gear's, which the pitch
+    change moves by about a foot."""
+    from testbed.geodesy import Runway
+    from testbed.pointmass import make_params, rk4_step
+    from testbed.sim import RLVSim
+    from testbed.vehicle import load_vehicle
+
+    vehicle = load_vehicle()
+    pm, loop = make_params(vehicle, runway_elevation_ft=Runway().elevation_ft), np.array(vehicle.attitude_loop)
+    new_err, held_err = [], []
+    for a0, a1, mu0, mu1 in [(5.0, 12.0, 0.0, 30.0), (12.0, 3.0, 30.0, -30.0), (8.0, 8.0, 0.0, 60.0),
+                             (10.0, 16.0, -20.0, 0.0)]:
+        sim = RLVSim([3000.0, -8000.0, 0.0, 220.0 * 1.6878098571, math.radians(-8.0), 0.0],
+                     alpha0=math.radians(a0), bank0=math.radians(mu0))
+        sim.command(math.radians(a1), math.radians(mu1))
+        s0 = sim.step(round(0.3 / sim.dt))
+        truth = sim.step(round(0.6 / sim.dt)).state
+        got = predict(pm, s0.state, s0.alpha, s0.alpha_rate, s0.bank, s0.bank_rate, math.radians(a1),
+                      math.radians(mu1), 0.0, 0.0, 0.6, loop)
+        held = rk4_step(pm, s0.state, s0.alpha, s0.bank, 0.0, 0.0, 0.6)
+        assert abs(s0.bank_rate) > 0.1  # the loop is moving
+        new_err.append(np.abs(got - truth)[3:])
+        held_err.append(np.abs(held - truth)[3:])
+    new_err, held_err = np.array(new_err), np.array(held_err)
+    assert np.all(new_err[:, 1:] <= [2e-3, 1e-3]), new_err  # gamma, psi (rad)
+    assert np.all(new_err[:, 1:] < 0.3 * held_err[:, 1:]), (new_err, held_err)
+    assert np.all(new_err[:, 0] <= 0.1) and new_err[:, 0].sum() < 0.2 * held_err[:, 0].sum(), (new_err, held_err)

@@ -107,6 +107,14 @@ BROKEN = [
      "<independentVar lookup=\"column\">aero/qbar-psf</independentVar>",
      r"'aero/coefficient/CL' has independent variables"),
     ("</fdm_config>", "", r"malformed XML"),
+    ('<fcs_function name="fcs/alpha-accel-cmd-rad_sec2">', '<fcs_function name="fcs/alpha-accel">',
+     r'missing <fcs_function name="fcs/alpha-accel-cmd-rad_sec2">'),
+    ("<product> <value> 4.8 </value> <property>aero/alphadot-rad_sec</property> </product>",
+     "<product> <value> 4.8 </value> <property>aero/qdot-rad_sec2</property> </product>",
+     r'fcs/alpha-accel-cmd-rad_sec2">: expected <function>.*aero/alphadot-rad_sec'),
+    ("<product> <value> 4.8 </value> <property>aero/alphadot-rad_sec</property> </product>",
+     "<product> <value> -4.8 </value> <property>aero/alphadot-rad_sec</property> </product>",
+     r"c = -4.8.*expected k, c > 0"),
 ]
 
 
@@ -130,3 +138,11 @@ def test_cl_and_cd_must_share_breakpoints(tmp_path):
     path.write_text(text[:cd_at] + text[cd_at:].replace(CL_HEADER, CL_HEADER + "5", 1))
     with pytest.raises(InputError, match=r"must share their alpha and Mach breakpoints"):
         load_vehicle(path)
+
+
+def test_the_attitude_loop_is_read_from_the_inner_loop_jsbsim_flies(vehicle):
+    """The safety controller predicts with rlv.xml's own inner-loop gains (its comment:
+    wn_a = 3 rad/s, zeta_a = 0.8, +-1 rad/s^2; wn_m = 2.5 rad/s, zeta_m = 0.8, +-2 rad/s^2)."""
+    k_a, c_a, max_a, k_m, c_m, max_m = vehicle.attitude_loop
+    assert (k_a, c_a, max_a) == pytest.approx((3.0 ** 2, 2 * 0.8 * 3.0, 1.0))
+    assert (k_m, c_m, max_m) == pytest.approx((2.5 ** 2, 2 * 0.8 * 2.5, 2.0))
