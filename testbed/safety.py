@@ -362,6 +362,9 @@ PREDICTION_STEP_S = 0.05  # RK4 step of the lead's prediction (s): the loop's 3 
 def predict(pm, state, alpha, alpha_rate, bank, bank_rate, alpha_cmd, bank_cmd, wx, wy, lead_s, loop):
     """The point mass lead_s (s) on from state while the attitude loop carries alpha and
     bank (rad, rates rad/s) toward the commands held (rad), in the wind (wx, wy) ft/s.
+    SafetyController passes the present attitude as the commands: the prediction then
+    carries the attitude's present motion on through the loop's dynamics (its momentum,
+    damped), without the command about to be decided.
 
     loop: the Vehicle's attitude_loop (rlv.xml's inner loop: each angle accelerates at
     k (command - angle) - c rate, clipped to +-limit rad/s^2). RK4 steps of at most
@@ -393,13 +396,16 @@ class SafetyController:
     inner loop has moved alpha and bank to it (JSBSim's RLV: about 1.2 s to swing alpha
     across its box at its 1 rad/s^2 limit), while the point mass the envelope was computed
     for turns at once. Given the vehicle's actual alpha, bank, their rates and the wind,
-    the controller predicts the state lead_s ahead on the point mass with the attitude
-    carried by the vehicle's inner loop toward the commands it last sent (predict; the
-    loop's gains from the aircraft file) and commands the envelope's optimal control
-    *there*; it takes over when the margin there or now is at or below the threshold. Where the prediction is below the
-    runway (the last lead_s before touchdown) there is no plan there, and the command is
-    the present state's optimum. lead_s = 0, or no actual attitude given, is the plain
-    filter at the present state.
+    the controller predicts the state lead_s ahead on the point mass with the attitude's
+    present motion carried on by the vehicle's inner loop (predict, commanded to the
+    present attitude; the loop's gains from the aircraft file) and commands the envelope's
+    optimal control *there*; it takes over when the margin there or now is at or below the
+    threshold. The prediction does not use the commands sent before: fed back, the last
+    command made the commands chatter (alpha reversing by more than 5 deg 13 times as
+    often, docs/envelope.md). Where the prediction is below the runway (the last lead_s
+    before touchdown) there is no plan there, and the command is the present state's
+    optimum. lead_s = 0, or no actual attitude given, is the plain filter at the present
+    state.
 
     look_ahead_s (s, with the lead): also take over when the margin is at or below the
     threshold where the *nominal* command, held from the predicted state for look_ahead_s
@@ -426,7 +432,6 @@ class SafetyController:
         self.intervening = False
         self._state = np.empty(6)
         self._loop = np.array(problem.vehicle.attitude_loop, dtype=np.float64)
-        self._sent = None  # the (alpha, bank) the last decision returned: what the inner loop tracks
 
     def decide(self, t_s, state6, nominal_alpha_rad, nominal_bank_rad, attitude=None, wind_fps=(0.0, 0.0)):
         """-> (alpha_cmd_rad, bank_cmd_rad, intervening, margin) at time t_s for the state
@@ -444,8 +449,8 @@ class SafetyController:
             margin = self.policy.evaluated_margin(s)  # the present margin, logged
             if margin is None:
                 margin = self._envelope.margin(s, self._source)
-            ahead = predict(self.policy._pm, s, attitude[0], attitude[2] if len(attitude) > 2 else 0.0, attitude[1],
-                            attitude[3] if len(attitude) > 2 else 0.0, *(self._sent or attitude[:2]),
+            rates = (attitude[2], attitude[3]) if len(attitude) > 2 else (0.0, 0.0)
+            ahead = predict(self.policy._pm, s, attitude[0], rates[0], attitude[1], rates[1], attitude[0], attitude[1],
                             wind_fps[0], wind_fps[1], self.lead_s, self._loop)
             # every test below only asks "above the threshold?", and runs only where the
             # ones before it passed: the margin at the predicted state, then the look-ahead
@@ -465,9 +470,9 @@ class SafetyController:
         elif not self.intervening and not clear:
             self.intervening = True
             self.interventions.append((t_s, None))
-        sent = (alpha, bank) if self.intervening else (nominal_alpha_rad, nominal_bank_rad)
-        self._sent = sent
-        return sent[0], sent[1], self.intervening, margin
+        if self.intervening:
+            return alpha, bank, True, margin
+        return nominal_alpha_rad, nominal_bank_rad, False, margin
 
     def _nominal_clear(self, state, alpha_rad, bank_rad, wind_fps, threshold):
         """Whether the margin is above threshold where the nominal command held for

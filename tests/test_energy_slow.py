@@ -160,16 +160,15 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
     inside (a steady glide command), outside and on the last 140 ft (random commands), so
     that it takes over and hands back, the terminal value is read and predictions fall
     below the runway; half of the decisions follow a worst_wind at the same state, as in the
-    worst-case wind mode. The prediction carries the attitude (with random rates) toward
-    the command the decision before returned (safety.predict). This coarse envelope is
-    shallow (margins up to about 0.02): threshold 0, hysteresis 0.005."""
+    worst-case wind mode. The prediction carries the attitude's motion (random rates) on
+    through the inner loop (safety.predict, commanded to the present attitude). This
+    coarse envelope is shallow (margins up to about 0.02): threshold 0, hysteresis 0.005."""
     from testbed.pointmass import rk4_step
     from testbed.safety import Policy, SafetyController, predict
     problem, env, _path, _file = small
     controller = SafetyController(env, problem, 0.0, 0.005, lead_s=0.6, look_ahead_s=3.0)
     policy = Policy(env, problem)
     pm, loop = problem.point_mass(), np.array(problem.vehicle.attitude_loop)
-    sent = None
     rng = np.random.default_rng(8)
     pool = rng.uniform([800.0, -10000.0, -300.0, 190 * FPS_PER_KT, math.radians(-12.0), -0.09],
                        [1800.0, -4000.0, 300.0, 230 * FPS_PER_KT, math.radians(-6.0), 0.09], (3000, 6))
@@ -191,8 +190,7 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
         wind = (5.0, -3.0)
         threshold = 0.005 if intervening else 0.0
         rates = tuple(rng.uniform(-0.3, 0.3, 2))
-        held = sent if sent is not None else attitude
-        ahead = predict(pm, s, attitude[0], rates[0], attitude[1], rates[1], *held, wind[0], wind[1], 0.6, loop)
+        ahead = predict(pm, s, attitude[0], rates[0], attitude[1], rates[1], *attitude, wind[0], wind[1], 0.6, loop)
         look = ahead
         for _ in range(6):
             look = rk4_step(pm, look, nominal[0], nominal[1], wind[0], wind[1], 0.5)
@@ -214,7 +212,6 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
             controller.worst_wind(s)
         got = controller.decide(0.1 * k, s, *nominal, (*attitude, *rates), wind)
         assert _same(got, expected), (k, s, got, expected)
-        sent = expected[:2]
     assert controller.interventions == interventions
     assert flips >= 20 and 20 <= cleared <= 480 and below >= 5, (flips, cleared, below)
 
@@ -442,10 +439,10 @@ def energy_pilot_rows(small, tmp_path_factory):
 
 WORST_CASE_GAP = pytest.mark.xfail(strict=True, reason=(
     "measured on this coarse energy-aware envelope (terminal march below 120 ft, wings level below 20 ft; margins up "
-    "to about 0.02): of these 12 starts the controller lands all 12 under sampled winds and 8 under the worst-case "
-    "wind (misses x, 101 to 120 ft long), since the lead predicts through the inner loop (stop 23; 9 and 12 before); "
-    "careless-pilot.toml lands 199 of 200 and 198 under the worst-case wind, 790 of 800 over seeds 11 and 12 (README, "
-    "'What the envelope does not yet do')"))
+    "to about 0.02): of these 12 starts the controller lands all 12 under sampled winds and 10 under the worst-case "
+    "wind (misses x, 116 and 127 ft long), since the lead carries the attitude's motion through the inner loop "
+    "(stop 23; 9 and 12 before); careless-pilot.toml lands 1,185 of 1,200 over seeds 11 to 13 and both winds "
+    "(README, 'What the envelope does not yet do')"))
 
 
 @pytest.mark.parametrize("wind", ["sampled", pytest.param("worst-case", marks=WORST_CASE_GAP)])

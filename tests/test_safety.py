@@ -560,3 +560,20 @@ def test_the_prediction_follows_jsbsim_where_the_attitude_held_does_not():
     assert np.all(new_err[:, 1:] <= [2e-3, 1e-3]), new_err  # gamma, psi (rad)
     assert np.all(new_err[:, 1:] < 0.3 * held_err[:, 1:]), (new_err, held_err)
     assert np.all(new_err[:, 0] <= 0.1) and new_err[:, 0].sum() < 0.2 * held_err[:, 0].sum(), (new_err, held_err)
+
+
+def test_the_decision_does_not_feed_back_the_command_sent_before(setup):
+    """The lead's prediction carries the attitude's own motion, not the previous command:
+    fed back, the command made the prediction, and so the next command, swing (alpha
+    reversing by more than 5 deg 13 times as often in careless-pilot.toml flights). The
+    same state, attitude and rates give the same decision whatever was sent before."""
+    env, problem, _policy = setup
+    rng = np.random.default_rng(31)
+    states = _states(problem, rng, 40)
+    attitude = (0.1, 0.3, 0.2, -0.4)  # alpha, bank (rad) and their rates (rad/s)
+    for s in states:
+        fresh = SafetyController(env, problem, 10.0, 0.02, lead_s=0.6)  # above any margin: it flies
+        after = SafetyController(env, problem, 10.0, 0.02, lead_s=0.6)
+        after.decide(0.0, s, 0.35, -1.0, attitude)  # an earlier decision, another nominal
+        got, again = fresh.decide(0.1, s, 0.0, 1.0, attitude), after.decide(0.1, s, 0.0, 1.0, attitude)
+        assert got[:2] == again[:2] or (np.isnan(got[0]) and np.isnan(again[0])), (got, again)
