@@ -96,7 +96,7 @@ def pilot_rows(make):
     "measured with the controller's lead ([controller] lead_s = 0.6): 1 of 6 runs land with sampled wind, 0 of 6 "
     "under the worst-case wind (1 before the lead carried the attitude's motion through the inner loop, stop 23; 1 "
     "and 0 without the lead), most over the sink limit; the 200-run careless-pilot "
-    "campaign lands 35 (17.5 %, Wilson 12.9 to 23.4 %; 33 before the lead flew the present command below the "
+    "campaign (careless-pilot-v-free.toml) lands 33 (16.5 %, Wilson 12.0 to 22.3 %; 35 at stop 22, 33 before the lead flew the present command below the "
     "runway, 18 without the lead), and the energy-aware envelope with "
     "the controller flying from the start 143 of 200 (README, 'What the envelope does not yet do')"))
 @pytest.mark.parametrize("wind", ["sampled", "worst-case"])
