@@ -155,7 +155,7 @@ SCHEMA = {
         "source": Key("str", "decomposition", ("decomposition", "6d"), "which envelope the controller guards: the two-time-scale decomposition or the direct 6D value function"),
         "margin": _f(0.05, 0.0, 1.0, "take over when the state's envelope margin (dimensionless) falls below this"),
         "hysteresis": _f(0.02, 0.0, 1.0, "hand back only when the margin is above margin + hysteresis"),
-        "lead_s": _f(0.6, 0.0, 5.0, "the attitude loop's latency the controller compensates: it commands the optimal control at the state predicted this far ahead with the present attitude, and takes over when the margin there or now is below its margin"),
+        "lead_s": _f(0.6, 0.0, 5.0, "the attitude loop's latency the controller compensates: it commands the optimal control at the state predicted this far ahead, the present attitude's motion carried on by the vehicle's inner loop (testbed.safety.predict), and takes over when the margin there or now is below its margin"),
         "look_ahead_s": _f(None, 0.0, 30.0, "also take over when the margin is below the threshold where the nominal command, held this long from the lead's predicted state, would take the vehicle (0: off). Default: " f"{ENERGY_LOOK_AHEAD_S:g} on an energy-aware envelope ([envelope] slow_speed_axis and reach-avoid), else 0"),
     },
     "sim": {
@@ -205,7 +205,6 @@ class Scenario:
     envelope: dict
     raw: dict
     tls_files: dict = field(default_factory=dict)  # [cluster] keys given, as absolute paths
-
 
 
 def _fill_dependent_defaults(out):
