@@ -1,6 +1,7 @@
 """The two-time-scale decomposition checked against a 6-D value on the final approach.
 
-Below the energy-aware march's terminal top (quickstart.toml: 113 ft) its value
+Below the energy-aware march's terminal top (quickstart.toml: 113 ft;
+quickstart-gamma-state.toml: 896 ft) its value
 (testbed.energy_terminal) is a function of all six states: h marched, (x, y, psi, V,
 gamma) on its grid, with the same touchdown set, flight domain and wind bound as the
 decomposition. There it is a direct 6-D reach-avoid value that resolves the +/-100 ft box
@@ -13,6 +14,14 @@ envelope's own command against its own worst-case wind tells which one is right:
 state that some command lands is capturable, whatever a value says.
 
     NUMBA_NUM_THREADS=1 python benchmarks/terminal_6d_check.py [--states 3000] [--flights 150]
+
+The default pair checks the V-free decomposition below 113 ft. The shipped energy-aware
+decomposition (quickstart.toml: the fast value and the 5-D slow value (h, x, y, psi, V)
+above its terminal top) is checked where it is a decomposition, between its top and
+quickstart-gamma-state.toml's, against that envelope's 6-D value:
+
+    NUMBA_NUM_THREADS=1 python benchmarks/terminal_6d_check.py --decomposition scenarios/quickstart.toml \
+        --sixd scenarios/quickstart-gamma-state.toml --min-height-ft 118 --x-min-ft -9000
 
 Prints one JSON object as its last line.
 """
@@ -29,8 +38,9 @@ from testbed import energy_read, envelope, scenario
 from testbed.safety import Policy, fly_point_mass
 from testbed.units import FPS_PER_KT
 
-# the final-approach box of the draws: h (ft) from 5 ft to 5 ft below the terminal top;
-# x, y (ft); V (kt); gamma (deg, the terminal march's gamma axis); psi (deg)
+# the final-approach box of the draws: h (ft) from --min-height-ft to 5 ft below the
+# terminal top; x (ft, from --x-min-ft), y (ft); V (kt); gamma (deg, the terminal march's
+# gamma axis); psi (deg)
 BOX = {"x_ft": (-4000.0, 100.0), "y_ft": (-200.0, 200.0), "speed_kt": (150.0, 230.0),
        "gamma_deg": (-11.5, -1.0), "heading_deg": (-15.0, 15.0)}
 
@@ -42,12 +52,13 @@ def load(path):
     return problem, env
 
 
-def draw(rng, n, top_ft):
-    """n states (h, x, y, V, gamma, psi) uniform in BOX below top_ft, in ft, ft/s, rad."""
-    lo = np.array([5.0, BOX["x_ft"][0], BOX["y_ft"][0], BOX["speed_kt"][0] * FPS_PER_KT,
-                   math.radians(BOX["gamma_deg"][0]), math.radians(BOX["heading_deg"][0])])
-    hi = np.array([top_ft - 5.0, BOX["x_ft"][1], BOX["y_ft"][1], BOX["speed_kt"][1] * FPS_PER_KT,
-                   math.radians(BOX["gamma_deg"][1]), math.radians(BOX["heading_deg"][1])])
+def draw(rng, n, box, bottom_ft, top_ft):
+    """n states (h, x, y, V, gamma, psi) uniform in box from bottom_ft to 5 ft below
+    top_ft, in ft, ft/s, rad."""
+    lo = np.array([bottom_ft, box["x_ft"][0], box["y_ft"][0], box["speed_kt"][0] * FPS_PER_KT,
+                   math.radians(box["gamma_deg"][0]), math.radians(box["heading_deg"][0])])
+    hi = np.array([top_ft - 5.0, box["x_ft"][1], box["y_ft"][1], box["speed_kt"][1] * FPS_PER_KT,
+                   math.radians(box["gamma_deg"][1]), math.radians(box["heading_deg"][1])])
     return rng.uniform(lo, hi, size=(n, 6))
 
 
@@ -70,14 +81,20 @@ def main():
     parser.add_argument("--states", type=int, default=3000)
     parser.add_argument("--flights", type=int, default=150, help="states of each class flown (at most)")
     parser.add_argument("--seed", type=int, default=3)
+    parser.add_argument("--min-height-ft", type=float, default=5.0, help="the lowest height drawn (ft)")
+    parser.add_argument("--x-min-ft", type=float, default=BOX["x_ft"][0], help="the farthest x drawn (ft)")
     args = parser.parse_args()
     dec_problem, dec = load(args.decomposition)
     six_problem, six = load(args.sixd)
     if six.terminal is None:
         raise SystemExit(f"{args.sixd}: its envelope has no terminal march ([envelope] gamma_state_below_ft)")
     top_ft = float(six.terminal.metadata["levels_ft"][-1])
+    if not args.min_height_ft < top_ft - 5.0:
+        raise SystemExit(f"--min-height-ft {args.min_height_ft} is not below {args.sixd}'s terminal top less 5 ft "
+                         f"({top_ft - 5.0:.0f} ft)")
+    box = dict(BOX, x_ft=(args.x_min_ft, BOX["x_ft"][1]))
     rng = np.random.default_rng(args.seed)
-    states = draw(rng, args.states, top_ft)
+    states = draw(rng, args.states, box, args.min_height_ft, top_ft)
     t0 = time.perf_counter()
     m_dec = dec.margin(states)
     m_six = energy_read.reads(states, *envelope.energy_read_args(six))
@@ -110,7 +127,7 @@ def main():
     said_inside = in_dec | in_six
     print(json.dumps({
         "benchmark": "terminal_6d_check", "decomposition": args.decomposition, "sixd": args.sixd,
-        "terminal_top_ft": top_ft, "box": BOX, "seed": args.seed, "states_drawn": args.states,
+        "terminal_top_ft": top_ft, "min_height_ft": args.min_height_ft, "box": box, "seed": args.seed, "states_drawn": args.states,
         "states_on_both_grids": int(len(states)),
         "agree": round(float(np.mean(in_dec == in_six)), 4),
         "agree_where_either_says_inside": (round(float(np.mean((in_dec == in_six)[said_inside])), 4)

@@ -14,7 +14,9 @@ Two formulations (scenario key [envelope] formulation):
   (`pseudo_controls`), reach h = 0 inside the touchdown box with |psi| <= psi_half while
   staying in the domain; since every pseudo-control descends, the height is the clock and
   the slow value is marched upward from h = 0 (`slow_by_height`), so no h grid smears the
-  touchdown box.
+  touchdown box. The box aimed for may end [envelope] long_margin_ft short of the box's
+  far end (the energy-aware default 25 ft: the vehicle floats longer than the point-mass
+  plan); landings are judged on the whole box.
   Boundary at h = 0: the fast grid extends two cells below the runway, where the dynamics
   stop (touchdown ends the flight: f = 0 for h < 0, so the value there is its terminal
   one). There the target is the touchdown set and the constraint excludes everything
@@ -256,18 +258,22 @@ def _touchdown_fast(problem, h, V, gamma, dh):
         (t.max_speed_fps - V) / sv))
 
 
-def _touchdown_box(touchdown, x, y, psi):
-    """Positive inside the touchdown box and heading limit, in units of their tolerances."""
+def _touchdown_box(touchdown, x, y, psi, long_margin_ft):
+    """Positive inside the touchdown box and heading limit, in units of their tolerances;
+    the box ends long_margin_ft (ft) short of its far end (scenario key [envelope]
+    long_margin_ft: the aimed box, the landing still judged on the whole one)."""
     t = touchdown
     tx, ty, tp = tolerances(t)
-    return np.minimum.reduce(np.broadcast_arrays((t.x_half_ft - np.abs(x)) / tx, (t.y_half_ft - np.abs(y)) / ty,
+    x_term = np.minimum(t.x_half_ft + x, t.x_half_ft - long_margin_ft - x) / tx
+    return np.minimum.reduce(np.broadcast_arrays(x_term, (t.y_half_ft - np.abs(y)) / ty,
                                                  (t.psi_half_rad - np.abs(wrap_angle(psi))) / tp))
 
 
 def _touchdown_slow(problem, h, x, y, psi, dh):
     """Positive inside the slow touchdown set: below the runway inside the touchdown box
     and heading limits."""
-    return np.minimum(_below_runway(problem, h, dh), _touchdown_box(problem.touchdown, x, y, psi))
+    return np.minimum(_below_runway(problem, h, dh),
+                      _touchdown_box(problem.touchdown, x, y, psi, problem.spec["long_margin_ft"]))
 
 
 def _domain_fast(problem, h, V, gamma, touchdown, ceiling_ft, dh):
@@ -786,7 +792,7 @@ def slow_by_height(problem, fast_vf, progress=print):
     grid3 = reach.Grid(grid.lo[1:], grid.hi[1:], grid.shape[1:], periodic=(2,))
     _h, x, y, psi = (m[0] for m in physical_mesh(grid, scales))
     tx, ty, _tp = tolerances(problem.touchdown)  # the slow value's unit, constraint included
-    box = _touchdown_box(problem.touchdown, x, y, psi)
+    box = _touchdown_box(problem.touchdown, x, y, psi, problem.spec["long_margin_ft"])
     constraint = -np.minimum.reduce(np.broadcast_arrays((x - d.min_x_ft) / tx, (d.max_x_ft - x) / tx,
                                                         (d.max_abs_y_ft - np.abs(y)) / ty))
     constraint = np.ascontiguousarray(np.broadcast_to(constraint, grid3.shape), dtype=np.float64)
@@ -856,7 +862,7 @@ def slow_by_height_speed(problem, fast_vf, progress=print, prune=True):
                       periodic=(3,))
     _h, x, y, psi = (m[0] for m in physical_mesh(grid4, scales))
     tx, ty, _tp = tolerances(t)
-    box = _touchdown_box(t, x, y, psi)[..., None]
+    box = _touchdown_box(t, x, y, psi, problem.spec["long_margin_ft"])[..., None]
     speed = np.minimum(v_nodes - t.min_speed_fps, t.max_speed_fps - v_nodes) / t.max_sink_fps
     constraint3 = -np.minimum.reduce(np.broadcast_arrays((x - d.min_x_ft) / tx, (d.max_x_ft - x) / tx,
                                                          (d.max_abs_y_ft - np.abs(y)) / ty))
@@ -1042,20 +1048,21 @@ def unresolved_box(problem):
     across the touchdown box along x or y, else None. Its target is the box at h = 0, and
     a grid that does not resolve the box has a (nearly) empty capture basin: the schema's
     default slow grid, 30 points over +-10,000 ft with a 500 ft stretch, has 1 and 1, and
-    22 of its 10 million nodes are inside; quickstart.toml's has 5 and 3, the coarse test
-    grid 3 and 3."""
+    22 of its 10 million nodes are inside; quickstart.toml's has 4 and 3 (x from -100 to 75
+    ft, its long_margin_ft 25), the coarse test grid 3 and 3."""
     if problem.spec["formulation"] != "reach-avoid":
         return None
     names = ("h", "x", "y", "psi")
     grid, maps = slow_grid(problem, True), stretches(problem, names, True)
-    td = problem.touchdown
-    counts = [int(np.count_nonzero(np.abs(to_physical(grid.coordinate_vectors[k], *maps[k])) <= half))
-              for k, half in ((1, td.x_half_ft), (2, td.y_half_ft))]
+    td, long_ft = problem.touchdown, problem.spec["long_margin_ft"]  # the aimed box: x short of its far end
+    x, y = (to_physical(grid.coordinate_vectors[k], *maps[k]) for k in (1, 2))
+    counts = [int(np.count_nonzero((x >= -td.x_half_ft) & (x <= td.x_half_ft - long_ft))),
+              int(np.count_nonzero(np.abs(y) <= td.y_half_ft))]
     if min(counts) >= MIN_BOX_NODES:
         return None
     return (f"warning: the slow grid {tuple(problem.spec['slow_grid'])} has {counts[0]} node(s) along x and "
-            f"{counts[1]} along y inside the touchdown box (|x| <= {td.x_half_ft:g} ft, |y| <= {td.y_half_ft:g} "
-            f"ft), fewer than {MIN_BOX_NODES}: the target is not resolved and the envelope will be (nearly) "
+            f"{counts[1]} along y inside the touchdown box it aims for (x from {-td.x_half_ft:g} to "
+            f"{td.x_half_ft - long_ft:g} ft, |y| <= {td.y_half_ft:g} ft), fewer than {MIN_BOX_NODES}: the target is not resolved and the envelope will be (nearly) "
             "empty. Refine [envelope] slow_grid, or concentrate its nodes at the box with a smaller "
             "position_stretch_ft (quickstart.toml: slow_grid = [31, 51, 37, 72], 200 ft, 5 and 3 nodes)")
 

@@ -48,6 +48,13 @@ def _f(default, lo, hi, doc):
 # of each flight from the pilot).
 ENERGY_GAMMA_STATE_BELOW_FT = 120.0
 ENERGY_LOOK_AHEAD_S = 3.0
+# [envelope] long_margin_ft likewise: the energy-aware envelope aims its touchdowns this far
+# short of the box's far end. careless-pilot.toml (200 runs each, seeds 11 to 13, sampled and
+# worst-case winds, docs/envelope.md): 1,590 of 1,600 land with 25 ft against 1,581 with 0
+# (seeds 11 to 14), whose misses were 13 touchdowns 102 to 128 ft long of 19 (the plan
+# floats long for sink margin, and JSBSim's attitude lag adds to the float); with 25 ft 4
+# of the 10 misses are in x (p = 0.019 for the x misses, 0.13 for all).
+ENERGY_LONG_MARGIN_FT = 25.0
 
 
 SCHEMA = {
@@ -107,6 +114,7 @@ SCHEMA = {
         "flare_min_sink_fps": _f(8.0, 0.0, 100.0, "reach-avoid slow problem: the flare pseudo-controls sink at least this fast (a floating flare at gamma near 0 is left out: conservative, and it keeps the slow march's numerical dissipation, which grows with the fastest ground speed per foot of descent, in check)"),
         "slow_speed_axis": Key("bool", None, (), "reach-avoid slow problem: carry the airspeed V as a state of the slow problem (testbed.energy_slow: (x, y, psi, V) marched in height, flight-path and bank pseudo-controls, the drag evolving V), so that the slow value accounts for the energy the distance to go can dissipate; false: V is a free pseudo-control (the quasi-steady glides and flare pairs). Default: true with formulation 'reach-avoid', false with 'paper' (its SUPMIN slow problem has no V axis)"),
         "gamma_state_below_ft": _f(None, 0.0, 2000.0, "energy-aware slow problem (slow_speed_axis): below this height the flight-path angle is a state of the march too (testbed.energy_terminal: (x, y, psi, V, gamma), target gamma flown by the controller's law), so the plan pulls up in the time the vehicle needs instead of switching gamma for free at each band top; 0 = off. Default: " f"{ENERGY_GAMMA_STATE_BELOW_FT:g} with the energy-aware slow problem (slow_speed_axis and reach-avoid), else 0"),
+        "long_margin_ft": _f(None, 0.0, 10000.0, "reach-avoid: the envelope's touchdown target ends this far short of the box's far end (x from -[touchdown] half_length_ft to half_length_ft - long_margin_ft), while every landing is still judged on the whole box: the vehicle floats longer than the point-mass plan (JSBSim's attitude lag), so the certified touchdowns keep room for it. Default: " f"{ENERGY_LONG_MARGIN_FT:g} with the energy-aware slow problem (slow_speed_axis and reach-avoid), else 0"),
         "wings_level_below_ft": _f(40.0, 0.0, 2000.0, "energy-aware slow problem (slow_speed_axis): a band of the march that ends below this height is flown wings level: wing-tip clearance (a tip is below the gear beyond about 36 deg of bank), and the inner loop needs about 1.2 s to roll out of 60 deg, 20 to 35 ft on the final"),
         "band_fraction": _f(0.4, 0.01, 1.0, "reach-avoid slow problem: the height march's bands are at most this fraction of the height (and at least 20 ft); each band holds its control and costs one interpolation"),
         "scheme": Key("str", "weno5", ("first_order", "eno2", "eno3", "weno5"), "upwind scheme of the fast and slow problems"),
@@ -217,6 +225,8 @@ def _fill_dependent_defaults(out):
         e["gamma_state_below_ft"] = ENERGY_GAMMA_STATE_BELOW_FT if energy else 0.0
     if c["look_ahead_s"] is None:
         c["look_ahead_s"] = ENERGY_LOOK_AHEAD_S if energy else 0.0
+    if e["long_margin_ft"] is None:
+        e["long_margin_ft"] = ENERGY_LONG_MARGIN_FT if energy else 0.0
 
 
 def schema_text():
@@ -420,6 +430,12 @@ def load(path):
                          "march extends the energy-aware slow problem; expected slow_speed_axis = true and "
                          "formulation 'reach-avoid', or gamma_state_below_ft = 0")
     d, t, c = v["flight_domain"], v["touchdown"], v["cones"]
+    if e["long_margin_ft"] > 0.0 and e["formulation"] != "reach-avoid":
+        raise InputError(f"{path}: [envelope] long_margin_ft = {e['long_margin_ft']:g}: the paper formulation "
+                         "keeps the paper's touchdown box; expected 0 with formulation 'paper' (its default there)")
+    if not e["long_margin_ft"] < 2.0 * t["half_length_ft"]:
+        raise InputError(f"{path}: [envelope] long_margin_ft = {e['long_margin_ft']:g}: expected less than the "
+                         f"touchdown box's length, 2 x [touchdown] half_length_ft = {2.0 * t['half_length_ft']:g} ft")
     if not (d["min_speed_kt"] <= t["min_speed_kt"] and t["max_speed_kt"] <= d["max_speed_kt"]):
         raise InputError(f"{path}: [touchdown] speeds {t['min_speed_kt']:g}..{t['max_speed_kt']:g} kt must lie "
                          f"inside [flight_domain] {d['min_speed_kt']:g}..{d['max_speed_kt']:g} kt")

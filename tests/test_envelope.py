@@ -32,6 +32,22 @@ def test_the_margin_of_one_state_is_the_margin_of_the_array(coarse):
     np.testing.assert_allclose(one, env.margin(states), rtol=0, atol=1e-9, equal_nan=True)
 
 
+def test_the_aimed_touchdown_box_ends_long_margin_ft_short_of_the_far_end():
+    """[envelope] long_margin_ft moves only the box's far end: x from -half to half - margin
+    (in units of the half-length), the short end, y and heading as without it; with 0 it
+    is the symmetric box."""
+    t = scenario.load(scenario.PROJECT_ROOT / "scenarios" / "coarse-test.toml").touchdown
+    x = np.array([-110.0, -100.0, -90.0, 0.0, 70.0, 75.0, 80.0, 100.0])
+    zeros = np.zeros_like(x)
+    aimed = envelope._touchdown_box(t, x, zeros, zeros, 25.0)
+    np.testing.assert_allclose(aimed, np.minimum(100.0 + x, 75.0 - x) / 100.0, atol=1e-12)
+    assert list(aimed > 0.0) == [False, False, True, True, True, False, False, False]
+    whole = envelope._touchdown_box(t, x, zeros, zeros, 0.0)
+    np.testing.assert_allclose(whole, (100.0 - np.abs(x)) / 100.0, atol=1e-12)
+    off_y = envelope._touchdown_box(t, zeros, np.full_like(x, 95.0), zeros, 25.0)
+    np.testing.assert_allclose(off_y, 0.05, atol=1e-12)  # the y term binds, as without the margin
+
+
 def test_a_state_seconds_from_a_gentle_touchdown_is_inside(coarse):
     env = coarse[3]
     # 40 ft up, sinking 11 ft/s at 190 kt: touchdown in 3.6 s, 1,145 ft ahead in calm air,

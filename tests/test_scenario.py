@@ -30,15 +30,22 @@ def test_defaults_are_the_papers_numbers(tmp_path):
     assert s.wind_profile == "default" and s.wind_bound_sigmas == 2.0
 
 
-@pytest.mark.parametrize("text, energy, gamma_top_ft, look_ahead_s", [
-    ('name = "t"\n', True, scenario.ENERGY_GAMMA_STATE_BELOW_FT, scenario.ENERGY_LOOK_AHEAD_S),
-    ("[envelope]\nformulation = 'paper'\n", False, 0.0, 0.0),
-    ("[envelope]\nslow_speed_axis = false\n", False, 0.0, 0.0),
-    ("[envelope]\ngamma_state_below_ft = 0.0\n[controller]\nlook_ahead_s = 1.5\n", True, 0.0, 1.5),
-    ("[envelope]\nslow_speed_axis = false\n[controller]\nlook_ahead_s = 2.0\n", False, 0.0, 2.0),
+LONG = scenario.ENERGY_LONG_MARGIN_FT
+
+
+@pytest.mark.parametrize("text, energy, gamma_top_ft, look_ahead_s, long_ft", [
+    ('name = "t"\n', True, scenario.ENERGY_GAMMA_STATE_BELOW_FT, scenario.ENERGY_LOOK_AHEAD_S, LONG),
+    ("[envelope]\nformulation = 'paper'\n", False, 0.0, 0.0, 0.0),
+    ("[envelope]\nslow_speed_axis = false\n", False, 0.0, 0.0, 0.0),
+    ("[envelope]\ngamma_state_below_ft = 0.0\n[controller]\nlook_ahead_s = 1.5\n", True, 0.0, 1.5, LONG),
+    ("[envelope]\nslow_speed_axis = false\n[controller]\nlook_ahead_s = 2.0\n", False, 0.0, 2.0, 0.0),
+    ("[envelope]\nlong_margin_ft = 0.0\n", True, scenario.ENERGY_GAMMA_STATE_BELOW_FT, scenario.ENERGY_LOOK_AHEAD_S,
+     0.0),
+    ("[envelope]\nslow_speed_axis = false\nlong_margin_ft = 40.0\n", False, 0.0, 0.0, 40.0),
 ])
 def test_a_reach_avoid_scenario_defaults_to_the_energy_aware_envelope_and_its_look_ahead(tmp_path, text, energy,
-                                                                                        gamma_top_ft, look_ahead_s):
+                                                                                        gamma_top_ft, look_ahead_s,
+                                                                                        long_ft):
     """The keys left out follow the formulation (scenario.ENERGY_GAMMA_STATE_BELOW_FT):
     reach-avoid gets the configuration the campaigns measured best, the paper formulation
     and a V-free slow problem the plain one; a key given is kept."""
@@ -46,7 +53,8 @@ def test_a_reach_avoid_scenario_defaults_to_the_energy_aware_envelope_and_its_lo
     assert s.envelope["slow_speed_axis"] is energy
     assert s.envelope["gamma_state_below_ft"] == gamma_top_ft
     assert s.raw["controller"]["look_ahead_s"] == look_ahead_s
-    assert scenario.ENERGY_GAMMA_STATE_BELOW_FT > 0.0 and scenario.ENERGY_LOOK_AHEAD_S > 0.0
+    assert s.envelope["long_margin_ft"] == long_ft
+    assert scenario.ENERGY_GAMMA_STATE_BELOW_FT > 0.0 and scenario.ENERGY_LOOK_AHEAD_S > 0.0 and LONG > 0.0
 
 
 def test_the_shipped_energy_aware_scenarios_write_what_the_defaults_give(tmp_path):
@@ -54,7 +62,8 @@ def test_the_shipped_energy_aware_scenarios_write_what_the_defaults_give(tmp_pat
     same scenario (the same envelope key, the same controller)."""
     text = (scenario.PROJECT_ROOT / "scenarios" / "quickstart.toml").read_text()
     bare = "\n".join(line for line in text.splitlines()
-                     if not line.startswith(("slow_speed_axis", "gamma_state_below_ft", "look_ahead_s")))
+                     if not line.startswith(("slow_speed_axis", "gamma_state_below_ft", "look_ahead_s",
+                                             "long_margin_ft")))
     assert bare != text
     full = scenario.load(_write(tmp_path, text, "full.toml"))
     left_out = scenario.load(_write(tmp_path, bare, "bare.toml"))
@@ -90,6 +99,11 @@ def test_units_are_converted_once(tmp_path):
      r"\[envelope\] gamma_state_below_ft = 160: .*slow_speed_axis = true"),
     ("[envelope]\nformulation = 'paper'\nslow_speed_axis = true\n",
      r"\[envelope\] slow_speed_axis = true: .*expected false with formulation 'paper'"),
+    ("[envelope]\nformulation = 'paper'\nlong_margin_ft = 25.0\n",
+     r"\[envelope\] long_margin_ft = 25: .*expected 0 with formulation 'paper'"),
+    ("[envelope]\nlong_margin_ft = 200.0\n",
+     r"\[envelope\] long_margin_ft = 200: expected less than the touchdown box's length, 2 x \[touchdown\] "
+     r"half_length_ft = 200 ft"),
 ])
 def test_bad_scenarios_are_refused_with_the_file_key_and_expectation(tmp_path, text, match):
     with pytest.raises(InputError, match=match):
