@@ -15,8 +15,9 @@ Two formulations (scenario key [envelope] formulation):
   staying in the domain; since every pseudo-control descends, the height is the clock and
   the slow value is marched upward from h = 0 (`slow_by_height`), so no h grid smears the
   touchdown box. The box aimed for may end [envelope] long_margin_ft short of the box's
-  far end (the energy-aware default 25 ft: the vehicle floats longer than the point-mass
-  plan); landings are judged on the whole box.
+  far end and its heading limit be heading_margin_deg tighter (the energy-aware defaults
+  25 ft and 2.5 deg: the vehicle floats longer than the point-mass plan and rolls out of
+  its last turn later); landings are judged on the whole box and limit.
   Boundary at h = 0: the fast grid extends two cells below the runway, where the dynamics
   stop (touchdown ends the flight: f = 0 for h < 0, so the value there is its terminal
   one). There the target is the touchdown set and the constraint excludes everything
@@ -258,22 +259,30 @@ def _touchdown_fast(problem, h, V, gamma, dh):
         (t.max_speed_fps - V) / sv))
 
 
-def _touchdown_box(touchdown, x, y, psi, long_margin_ft):
+def aim(problem):
+    """(long_margin_ft ft, heading_margin_rad rad): how far the reach-avoid target's box ends
+    short of its far end and its heading limit inside the judged one (scenario keys
+    [envelope] long_margin_ft and heading_margin_deg; landings are judged on the whole box)."""
+    return problem.spec["long_margin_ft"], math.radians(problem.spec["heading_margin_deg"])
+
+
+def _touchdown_box(touchdown, x, y, psi, aimed):
     """Positive inside the touchdown box and heading limit, in units of their tolerances;
-    the box ends long_margin_ft (ft) short of its far end (scenario key [envelope]
-    long_margin_ft: the aimed box, the landing still judged on the whole one)."""
+    aimed = (long_margin_ft, heading_margin_rad) (`aim`): the box ends long_margin_ft
+    short of its far end and the heading limit is heading_margin_rad tighter (the target
+    aimed for; the landing is still judged on the whole box and limit)."""
     t = touchdown
     tx, ty, tp = tolerances(t)
-    x_term = np.minimum(t.x_half_ft + x, t.x_half_ft - long_margin_ft - x) / tx
+    long_ft, heading_rad = aimed
+    x_term = np.minimum(t.x_half_ft + x, t.x_half_ft - long_ft - x) / tx
     return np.minimum.reduce(np.broadcast_arrays(x_term, (t.y_half_ft - np.abs(y)) / ty,
-                                                 (t.psi_half_rad - np.abs(wrap_angle(psi))) / tp))
+                                                 (t.psi_half_rad - heading_rad - np.abs(wrap_angle(psi))) / tp))
 
 
 def _touchdown_slow(problem, h, x, y, psi, dh):
     """Positive inside the slow touchdown set: below the runway inside the touchdown box
     and heading limits."""
-    return np.minimum(_below_runway(problem, h, dh),
-                      _touchdown_box(problem.touchdown, x, y, psi, problem.spec["long_margin_ft"]))
+    return np.minimum(_below_runway(problem, h, dh), _touchdown_box(problem.touchdown, x, y, psi, aim(problem)))
 
 
 def _domain_fast(problem, h, V, gamma, touchdown, ceiling_ft, dh):
@@ -792,7 +801,7 @@ def slow_by_height(problem, fast_vf, progress=print):
     grid3 = reach.Grid(grid.lo[1:], grid.hi[1:], grid.shape[1:], periodic=(2,))
     _h, x, y, psi = (m[0] for m in physical_mesh(grid, scales))
     tx, ty, _tp = tolerances(problem.touchdown)  # the slow value's unit, constraint included
-    box = _touchdown_box(problem.touchdown, x, y, psi, problem.spec["long_margin_ft"])
+    box = _touchdown_box(problem.touchdown, x, y, psi, aim(problem))
     constraint = -np.minimum.reduce(np.broadcast_arrays((x - d.min_x_ft) / tx, (d.max_x_ft - x) / tx,
                                                         (d.max_abs_y_ft - np.abs(y)) / ty))
     constraint = np.ascontiguousarray(np.broadcast_to(constraint, grid3.shape), dtype=np.float64)
@@ -862,7 +871,7 @@ def slow_by_height_speed(problem, fast_vf, progress=print, prune=True):
                       periodic=(3,))
     _h, x, y, psi = (m[0] for m in physical_mesh(grid4, scales))
     tx, ty, _tp = tolerances(t)
-    box = _touchdown_box(t, x, y, psi, problem.spec["long_margin_ft"])[..., None]
+    box = _touchdown_box(t, x, y, psi, aim(problem))[..., None]
     speed = np.minimum(v_nodes - t.min_speed_fps, t.max_speed_fps - v_nodes) / t.max_sink_fps
     constraint3 = -np.minimum.reduce(np.broadcast_arrays((x - d.min_x_ft) / tx, (d.max_x_ft - x) / tx,
                                                          (d.max_abs_y_ft - np.abs(y)) / ty))
@@ -1054,7 +1063,7 @@ def unresolved_box(problem):
         return None
     names = ("h", "x", "y", "psi")
     grid, maps = slow_grid(problem, True), stretches(problem, names, True)
-    td, long_ft = problem.touchdown, problem.spec["long_margin_ft"]  # the aimed box: x short of its far end
+    td, long_ft = problem.touchdown, aim(problem)[0]  # the aimed box: x short of its far end
     x, y = (to_physical(grid.coordinate_vectors[k], *maps[k]) for k in (1, 2))
     counts = [int(np.count_nonzero((x >= -td.x_half_ft) & (x <= td.x_half_ft - long_ft))),
               int(np.count_nonzero(np.abs(y) <= td.y_half_ft))]

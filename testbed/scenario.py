@@ -48,13 +48,18 @@ def _f(default, lo, hi, doc):
 # of each flight from the pilot).
 ENERGY_GAMMA_STATE_BELOW_FT = 120.0
 ENERGY_LOOK_AHEAD_S = 3.0
-# [envelope] long_margin_ft likewise: the energy-aware envelope aims its touchdowns this far
-# short of the box's far end. careless-pilot.toml (200 runs each, seeds 11 to 13, sampled and
-# worst-case winds, docs/envelope.md): 1,590 of 1,600 land with 25 ft against 1,581 with 0
-# (seeds 11 to 14), whose misses were 13 touchdowns 102 to 128 ft long of 19 (the plan
-# floats long for sink margin, and JSBSim's attitude lag adds to the float); with 25 ft 4
-# of the 10 misses are in x (p = 0.019 for the x misses, 0.13 for all).
+# [envelope] long_margin_ft and heading_margin_deg likewise: the energy-aware envelope aims
+# its touchdowns this far short of the box's far end and this much inside the heading limit
+# (landings are judged on the whole box and limit). careless-pilot.toml (200 runs each,
+# sampled and worst-case winds, docs/envelope.md): of stop 23's misses with neither, 13 of 15
+# (seeds 11 to 13) were touchdowns 102 to 128 ft long (the plan floats long for sink margin,
+# and JSBSim's attitude lag adds to the float); with 25 ft alone 1,590 of 1,600 landed
+# (seeds 11 to 14) against 1,581, and 5 of its 10 misses were headings of 10.3 to 12.5 deg
+# (the inner loop rolls out of the last turn after the plan's wings-level height). With
+# both, seeds 11 to 16: 2,395 of 2,400 against 2,375; on seeds 15 and 16, flown after the
+# choice, 798 against 794 of 800.
 ENERGY_LONG_MARGIN_FT = 25.0
+ENERGY_HEADING_MARGIN_DEG = 2.5
 
 
 SCHEMA = {
@@ -115,6 +120,7 @@ SCHEMA = {
         "slow_speed_axis": Key("bool", None, (), "reach-avoid slow problem: carry the airspeed V as a state of the slow problem (testbed.energy_slow: (x, y, psi, V) marched in height, flight-path and bank pseudo-controls, the drag evolving V), so that the slow value accounts for the energy the distance to go can dissipate; false: V is a free pseudo-control (the quasi-steady glides and flare pairs). Default: true with formulation 'reach-avoid', false with 'paper' (its SUPMIN slow problem has no V axis)"),
         "gamma_state_below_ft": _f(None, 0.0, 2000.0, "energy-aware slow problem (slow_speed_axis): below this height the flight-path angle is a state of the march too (testbed.energy_terminal: (x, y, psi, V, gamma), target gamma flown by the controller's law), so the plan pulls up in the time the vehicle needs instead of switching gamma for free at each band top; 0 = off. Default: " f"{ENERGY_GAMMA_STATE_BELOW_FT:g} with the energy-aware slow problem (slow_speed_axis and reach-avoid), else 0"),
         "long_margin_ft": _f(None, 0.0, 10000.0, "reach-avoid: the envelope's touchdown target ends this far short of the box's far end (x from -[touchdown] half_length_ft to half_length_ft - long_margin_ft), while every landing is still judged on the whole box: the vehicle floats longer than the point-mass plan (JSBSim's attitude lag), so the certified touchdowns keep room for it. Default: " f"{ENERGY_LONG_MARGIN_FT:g} with the energy-aware slow problem (slow_speed_axis and reach-avoid), else 0"),
+        "heading_margin_deg": _f(None, 0.0, 180.0, "reach-avoid: the envelope's touchdown target asks for a heading within [touchdown] max_heading_deg - heading_margin_deg, while every landing is still judged on max_heading_deg: the inner loop rolls out of the last turn after the plan's wings-level height and the heading moves on, so the certified touchdowns keep room for it. Default: " f"{ENERGY_HEADING_MARGIN_DEG:g} with the energy-aware slow problem (slow_speed_axis and reach-avoid), else 0"),
         "wings_level_below_ft": _f(40.0, 0.0, 2000.0, "energy-aware slow problem (slow_speed_axis): a band of the march that ends below this height is flown wings level: wing-tip clearance (a tip is below the gear beyond about 36 deg of bank), and the inner loop needs about 1.2 s to roll out of 60 deg, 20 to 35 ft on the final"),
         "band_fraction": _f(0.4, 0.01, 1.0, "reach-avoid slow problem: the height march's bands are at most this fraction of the height (and at least 20 ft); each band holds its control and costs one interpolation"),
         "scheme": Key("str", "weno5", ("first_order", "eno2", "eno3", "weno5"), "upwind scheme of the fast and slow problems"),
@@ -227,6 +233,8 @@ def _fill_dependent_defaults(out):
         c["look_ahead_s"] = ENERGY_LOOK_AHEAD_S if energy else 0.0
     if e["long_margin_ft"] is None:
         e["long_margin_ft"] = ENERGY_LONG_MARGIN_FT if energy else 0.0
+    if e["heading_margin_deg"] is None:
+        e["heading_margin_deg"] = ENERGY_HEADING_MARGIN_DEG if energy else 0.0
 
 
 def schema_text():
@@ -436,6 +444,13 @@ def load(path):
     if not e["long_margin_ft"] < 2.0 * t["half_length_ft"]:
         raise InputError(f"{path}: [envelope] long_margin_ft = {e['long_margin_ft']:g}: expected less than the "
                          f"touchdown box's length, 2 x [touchdown] half_length_ft = {2.0 * t['half_length_ft']:g} ft")
+    if e["heading_margin_deg"] > 0.0 and e["formulation"] != "reach-avoid":
+        raise InputError(f"{path}: [envelope] heading_margin_deg = {e['heading_margin_deg']:g}: the paper "
+                         "formulation keeps the paper's heading limit; expected 0 with formulation 'paper' (its "
+                         "default there)")
+    if not e["heading_margin_deg"] < t["max_heading_deg"]:
+        raise InputError(f"{path}: [envelope] heading_margin_deg = {e['heading_margin_deg']:g}: expected less than "
+                         f"[touchdown] max_heading_deg = {t['max_heading_deg']:g}")
     if not (d["min_speed_kt"] <= t["min_speed_kt"] and t["max_speed_kt"] <= d["max_speed_kt"]):
         raise InputError(f"{path}: [touchdown] speeds {t['min_speed_kt']:g}..{t['max_speed_kt']:g} kt must lie "
                          f"inside [flight_domain] {d['min_speed_kt']:g}..{d['max_speed_kt']:g} kt")

@@ -26,9 +26,10 @@ from conftest import COARSE_SCENARIO, assert_every_inside_run_landed  # noqa: E4
 # so does the default wings_level_below_ft of 40 ft on this grid (scenarios/coarse-test-energy.toml);
 # the default long_margin_ft of 25 ft leaves no start of the test box inside by 0.01 (its x
 # nodes near the box are at 0, +-61 and +-127 ft: aimed at 75 ft, the 61 ft node keeps 0.14
-# of the box's margin instead of 0.39), so the whole box is aimed for here
+# of the box's margin instead of 0.39), and the default heading_margin_deg of 2.5 deg puts
+# its 7.5 deg psi nodes on the aimed limit, so the whole box and heading limit are aimed for here
 SMALL = COARSE_SCENARIO.replace("slow_speed_axis = false\n", "slow_speed_axis = true\ngamma_state_below_ft = 120.0\n"
-                                "wings_level_below_ft = 20.0\nlong_margin_ft = 0.0\n")
+                                "wings_level_below_ft = 20.0\nlong_margin_ft = 0.0\nheading_margin_deg = 0.0\n")
 
 
 @pytest.fixture(scope="module")
@@ -442,10 +443,10 @@ def energy_pilot_rows(small, tmp_path_factory):
 
 WORST_CASE_GAP = pytest.mark.xfail(strict=True, reason=(
     "measured on this coarse energy-aware envelope (terminal march below 120 ft, wings level below 20 ft, the whole "
-    "box aimed for, as SMALL says; margins up "
+    "box and heading limit aimed for, as SMALL says; margins up "
     "to about 0.02): of these 12 starts the controller lands all 12 under sampled winds and 10 under the worst-case "
     "wind (misses x, 116 and 127 ft long), since the lead carries the attitude's motion through the inner loop "
-    "(stop 23; 9 and 12 before); careless-pilot.toml lands 1,590 of 1,600 over seeds 11 to 14 and both winds "
+    "(stop 23; 9 and 12 before); careless-pilot.toml lands 2,395 of 2,400 over seeds 11 to 16 and both winds "
     "(README, 'What the envelope does not yet do')"))
 
 

@@ -32,20 +32,25 @@ def test_the_margin_of_one_state_is_the_margin_of_the_array(coarse):
     np.testing.assert_allclose(one, env.margin(states), rtol=0, atol=1e-9, equal_nan=True)
 
 
-def test_the_aimed_touchdown_box_ends_long_margin_ft_short_of_the_far_end():
+def test_the_aimed_touchdown_box_ends_short_of_the_far_end_inside_the_heading_limit():
     """[envelope] long_margin_ft moves only the box's far end: x from -half to half - margin
-    (in units of the half-length), the short end, y and heading as without it; with 0 it
-    is the symmetric box."""
+    (in units of the half-length); heading_margin_deg tightens the heading limit on both
+    sides (in units of the limit); the short end and y are as without them, and with 0 and
+    0 it is the symmetric box."""
     t = scenario.load(scenario.PROJECT_ROOT / "scenarios" / "coarse-test.toml").touchdown
     x = np.array([-110.0, -100.0, -90.0, 0.0, 70.0, 75.0, 80.0, 100.0])
     zeros = np.zeros_like(x)
-    aimed = envelope._touchdown_box(t, x, zeros, zeros, 25.0)
+    aimed = envelope._touchdown_box(t, x, zeros, zeros, (25.0, 0.0))
     np.testing.assert_allclose(aimed, np.minimum(100.0 + x, 75.0 - x) / 100.0, atol=1e-12)
     assert list(aimed > 0.0) == [False, False, True, True, True, False, False, False]
-    whole = envelope._touchdown_box(t, x, zeros, zeros, 0.0)
+    whole = envelope._touchdown_box(t, x, zeros, zeros, (0.0, 0.0))
     np.testing.assert_allclose(whole, (100.0 - np.abs(x)) / 100.0, atol=1e-12)
-    off_y = envelope._touchdown_box(t, zeros, np.full_like(x, 95.0), zeros, 25.0)
-    np.testing.assert_allclose(off_y, 0.05, atol=1e-12)  # the y term binds, as without the margin
+    off_y = envelope._touchdown_box(t, zeros, np.full_like(x, 95.0), zeros, (25.0, math.radians(2.5)))
+    np.testing.assert_allclose(off_y, 0.05, atol=1e-12)  # the y term binds, as without the margins
+    psi = np.radians([-9.0, -7.0, 0.0, 7.0, 7.5, 8.0, 9.0])
+    heading = envelope._touchdown_box(t, np.zeros_like(psi), np.zeros_like(psi), psi, (0.0, math.radians(2.5)))
+    np.testing.assert_allclose(heading, np.minimum(1.0, (7.5 - np.degrees(np.abs(psi))) / 10.0), atol=1e-12)
+    assert list(heading > 1e-12) == [False, True, True, True, False, False, False]
 
 
 def test_a_state_seconds_from_a_gentle_touchdown_is_inside(coarse):

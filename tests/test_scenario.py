@@ -30,22 +30,22 @@ def test_defaults_are_the_papers_numbers(tmp_path):
     assert s.wind_profile == "default" and s.wind_bound_sigmas == 2.0
 
 
-LONG = scenario.ENERGY_LONG_MARGIN_FT
+GAMMA_TOP, LOOK, LONG, HEAD = (scenario.ENERGY_GAMMA_STATE_BELOW_FT, scenario.ENERGY_LOOK_AHEAD_S,
+                               scenario.ENERGY_LONG_MARGIN_FT, scenario.ENERGY_HEADING_MARGIN_DEG)
 
 
-@pytest.mark.parametrize("text, energy, gamma_top_ft, look_ahead_s, long_ft", [
-    ('name = "t"\n', True, scenario.ENERGY_GAMMA_STATE_BELOW_FT, scenario.ENERGY_LOOK_AHEAD_S, LONG),
-    ("[envelope]\nformulation = 'paper'\n", False, 0.0, 0.0, 0.0),
-    ("[envelope]\nslow_speed_axis = false\n", False, 0.0, 0.0, 0.0),
-    ("[envelope]\ngamma_state_below_ft = 0.0\n[controller]\nlook_ahead_s = 1.5\n", True, 0.0, 1.5, LONG),
-    ("[envelope]\nslow_speed_axis = false\n[controller]\nlook_ahead_s = 2.0\n", False, 0.0, 2.0, 0.0),
-    ("[envelope]\nlong_margin_ft = 0.0\n", True, scenario.ENERGY_GAMMA_STATE_BELOW_FT, scenario.ENERGY_LOOK_AHEAD_S,
-     0.0),
-    ("[envelope]\nslow_speed_axis = false\nlong_margin_ft = 40.0\n", False, 0.0, 0.0, 40.0),
+@pytest.mark.parametrize("text, energy, gamma_top_ft, look_ahead_s, long_ft, heading_deg", [
+    ('name = "t"\n', True, GAMMA_TOP, LOOK, LONG, HEAD),
+    ("[envelope]\nformulation = 'paper'\n", False, 0.0, 0.0, 0.0, 0.0),
+    ("[envelope]\nslow_speed_axis = false\n", False, 0.0, 0.0, 0.0, 0.0),
+    ("[envelope]\ngamma_state_below_ft = 0.0\n[controller]\nlook_ahead_s = 1.5\n", True, 0.0, 1.5, LONG, HEAD),
+    ("[envelope]\nslow_speed_axis = false\n[controller]\nlook_ahead_s = 2.0\n", False, 0.0, 2.0, 0.0, 0.0),
+    ("[envelope]\nlong_margin_ft = 0.0\nheading_margin_deg = 1.0\n", True, GAMMA_TOP, LOOK, 0.0, 1.0),
+    ("[envelope]\nslow_speed_axis = false\nlong_margin_ft = 40.0\n", False, 0.0, 0.0, 40.0, 0.0),
 ])
 def test_a_reach_avoid_scenario_defaults_to_the_energy_aware_envelope_and_its_look_ahead(tmp_path, text, energy,
                                                                                         gamma_top_ft, look_ahead_s,
-                                                                                        long_ft):
+                                                                                        long_ft, heading_deg):
     """The keys left out follow the formulation (scenario.ENERGY_GAMMA_STATE_BELOW_FT):
     reach-avoid gets the configuration the campaigns measured best, the paper formulation
     and a V-free slow problem the plain one; a key given is kept."""
@@ -54,7 +54,8 @@ def test_a_reach_avoid_scenario_defaults_to_the_energy_aware_envelope_and_its_lo
     assert s.envelope["gamma_state_below_ft"] == gamma_top_ft
     assert s.raw["controller"]["look_ahead_s"] == look_ahead_s
     assert s.envelope["long_margin_ft"] == long_ft
-    assert scenario.ENERGY_GAMMA_STATE_BELOW_FT > 0.0 and scenario.ENERGY_LOOK_AHEAD_S > 0.0 and LONG > 0.0
+    assert s.envelope["heading_margin_deg"] == heading_deg
+    assert min(GAMMA_TOP, LOOK, LONG, HEAD) > 0.0
 
 
 def test_the_shipped_energy_aware_scenarios_write_what_the_defaults_give(tmp_path):
@@ -63,7 +64,7 @@ def test_the_shipped_energy_aware_scenarios_write_what_the_defaults_give(tmp_pat
     text = (scenario.PROJECT_ROOT / "scenarios" / "quickstart.toml").read_text()
     bare = "\n".join(line for line in text.splitlines()
                      if not line.startswith(("slow_speed_axis", "gamma_state_below_ft", "look_ahead_s",
-                                             "long_margin_ft")))
+                                             "long_margin_ft", "heading_margin_deg")))
     assert bare != text
     full = scenario.load(_write(tmp_path, text, "full.toml"))
     left_out = scenario.load(_write(tmp_path, bare, "bare.toml"))
@@ -101,6 +102,10 @@ def test_units_are_converted_once(tmp_path):
      r"\[envelope\] slow_speed_axis = true: .*expected false with formulation 'paper'"),
     ("[envelope]\nformulation = 'paper'\nlong_margin_ft = 25.0\n",
      r"\[envelope\] long_margin_ft = 25: .*expected 0 with formulation 'paper'"),
+    ("[envelope]\nformulation = 'paper'\nheading_margin_deg = 2.5\n",
+     r"\[envelope\] heading_margin_deg = 2.5: .*expected 0 with formulation 'paper'"),
+    ("[envelope]\nheading_margin_deg = 10.0\n",
+     r"\[envelope\] heading_margin_deg = 10: expected less than \[touchdown\] max_heading_deg = 10"),
     ("[envelope]\nlong_margin_ft = 200.0\n",
      r"\[envelope\] long_margin_ft = 200: expected less than the touchdown box's length, 2 x \[touchdown\] "
      r"half_length_ft = 200 ft"),
