@@ -1071,9 +1071,10 @@ def unresolved_box(problem):
         return None
     return (f"warning: the slow grid {tuple(problem.spec['slow_grid'])} has {counts[0]} node(s) along x and "
             f"{counts[1]} along y inside the touchdown box it aims for (x from {-td.x_half_ft:g} to "
-            f"{td.x_half_ft - long_ft:g} ft, |y| <= {td.y_half_ft:g} ft), fewer than {MIN_BOX_NODES}: the target is not resolved and the envelope will be (nearly) "
-            "empty. Refine [envelope] slow_grid, or concentrate its nodes at the box with a smaller "
-            "position_stretch_ft (quickstart.toml: slow_grid = [31, 51, 37, 72], 200 ft, 5 and 3 nodes)")
+            f"{td.x_half_ft - long_ft:g} ft, |y| <= {td.y_half_ft:g} ft), fewer than {MIN_BOX_NODES}: the "
+            "target is not resolved and the envelope will be (nearly) empty. Refine [envelope] slow_grid, or "
+            "concentrate its nodes at the box with a smaller position_stretch_ft (quickstart.toml: slow_grid = "
+            "[31, 51, 37, 72], 200 ft, 4 and 3 nodes in the box it aims for)")
 
 
 def compute_or_load(problem, cache_dir, progress=print):

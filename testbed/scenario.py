@@ -227,14 +227,12 @@ def _fill_dependent_defaults(out):
     if e["slow_speed_axis"] is None:
         e["slow_speed_axis"] = e["formulation"] == "reach-avoid"
     energy = e["slow_speed_axis"] and e["formulation"] == "reach-avoid"
-    if e["gamma_state_below_ft"] is None:
-        e["gamma_state_below_ft"] = ENERGY_GAMMA_STATE_BELOW_FT if energy else 0.0
-    if c["look_ahead_s"] is None:
-        c["look_ahead_s"] = ENERGY_LOOK_AHEAD_S if energy else 0.0
-    if e["long_margin_ft"] is None:
-        e["long_margin_ft"] = ENERGY_LONG_MARGIN_FT if energy else 0.0
-    if e["heading_margin_deg"] is None:
-        e["heading_margin_deg"] = ENERGY_HEADING_MARGIN_DEG if energy else 0.0
+    for table, key, value in ((e, "gamma_state_below_ft", ENERGY_GAMMA_STATE_BELOW_FT),
+                              (c, "look_ahead_s", ENERGY_LOOK_AHEAD_S),
+                              (e, "long_margin_ft", ENERGY_LONG_MARGIN_FT),
+                              (e, "heading_margin_deg", ENERGY_HEADING_MARGIN_DEG)):
+        if table[key] is None:
+            table[key] = value if energy else 0.0
 
 
 def schema_text():
@@ -438,19 +436,17 @@ def load(path):
                          "march extends the energy-aware slow problem; expected slow_speed_axis = true and "
                          "formulation 'reach-avoid', or gamma_state_below_ft = 0")
     d, t, c = v["flight_domain"], v["touchdown"], v["cones"]
-    if e["long_margin_ft"] > 0.0 and e["formulation"] != "reach-avoid":
-        raise InputError(f"{path}: [envelope] long_margin_ft = {e['long_margin_ft']:g}: the paper formulation "
-                         "keeps the paper's touchdown box; expected 0 with formulation 'paper' (its default there)")
-    if not e["long_margin_ft"] < 2.0 * t["half_length_ft"]:
-        raise InputError(f"{path}: [envelope] long_margin_ft = {e['long_margin_ft']:g}: expected less than the "
-                         f"touchdown box's length, 2 x [touchdown] half_length_ft = {2.0 * t['half_length_ft']:g} ft")
-    if e["heading_margin_deg"] > 0.0 and e["formulation"] != "reach-avoid":
-        raise InputError(f"{path}: [envelope] heading_margin_deg = {e['heading_margin_deg']:g}: the paper "
-                         "formulation keeps the paper's heading limit; expected 0 with formulation 'paper' (its "
-                         "default there)")
-    if not e["heading_margin_deg"] < t["max_heading_deg"]:
-        raise InputError(f"{path}: [envelope] heading_margin_deg = {e['heading_margin_deg']:g}: expected less than "
-                         f"[touchdown] max_heading_deg = {t['max_heading_deg']:g}")
+    # the aimed touchdown set's margins (envelope.aim): reach-avoid only, and less than the limit
+    for key, what, limit, limit_text in (
+            ("long_margin_ft", "touchdown box", 2.0 * t["half_length_ft"],
+             f"the touchdown box's length, 2 x [touchdown] half_length_ft = {2.0 * t['half_length_ft']:g} ft"),
+            ("heading_margin_deg", "heading limit", t["max_heading_deg"],
+             f"[touchdown] max_heading_deg = {t['max_heading_deg']:g}")):
+        if e[key] > 0.0 and e["formulation"] != "reach-avoid":
+            raise InputError(f"{path}: [envelope] {key} = {e[key]:g}: the paper formulation keeps the paper's "
+                             f"{what}; expected 0 with formulation 'paper' (its default there)")
+        if not e[key] < limit:
+            raise InputError(f"{path}: [envelope] {key} = {e[key]:g}: expected less than {limit_text}")
     if not (d["min_speed_kt"] <= t["min_speed_kt"] and t["max_speed_kt"] <= d["max_speed_kt"]):
         raise InputError(f"{path}: [touchdown] speeds {t['min_speed_kt']:g}..{t['max_speed_kt']:g} kt must lie "
                          f"inside [flight_domain] {d['min_speed_kt']:g}..{d['max_speed_kt']:g} kt")
