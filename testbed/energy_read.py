@@ -54,8 +54,8 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     when t_levels_ft has levels) the reading is the terminal march's step instead
     (read_terminal: t_values (n_t, nx, ny, npsi, nV, ngamma), t_axes quad5's), and the
     band just above it ends on the terminal value at each pseudo-control's own gamma
-    (envelope._junction_band, the march's step). out (4)
-    receives the plan: gamma rad (the target gamma in the terminal bands), signed bank rad,
+    (envelope._junction_band, the march's step). out (4, or 5: the warm
+    start below) receives the plan: gamma rad (the target gamma in the terminal bands), signed bank rad,
     and the worst wind corner (W_x, W_y ft/s) of the best pseudo-control; given the
     vehicle's actual bank bank_now (rad), of the pseudo-control within PLAN_TIE of the best
     nearest its bank and its flight-path angle state[4] (_choose). Returns (value, on
@@ -63,10 +63,21 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
 
     stop_below: the reading stops at the first pseudo-control that proves the value below
     it, returning that pseudo-control's value (an upper bound of the value, below
-    stop_below) and out all NaN (no plan); the controller asks only "is the margin above
+    stop_below) and out[:4] all NaN (no plan); the controller asks only "is the margin above
     the threshold?" of the states it does not fly to (SafetyController). Whether the value
     is below stop_below is exact either way; the value itself is exact when the reading
-    did not stop (out finite), always with the default -inf."""
+    did not stop (out finite), always with the default -inf.
+
+    Warm start: where out has a fifth slot, the reading tries the pseudo-control out[4]
+    first (then the others in their order, from it on) and leaves there the one of the
+    best value (of a stopped reading: the one that proved the bound). A caller that keeps
+    one buffer per kind of query (the controller's present, predicted and look-ahead
+    states) reads, 1/30 s after the last reading, a state near its last one, whose best
+    pseudo-control is most often the same: tried first, it proves a stop at once, and the
+    best so far it gives prunes the other pseudo-controls' wind corners sooner. The value
+    and the plan do not depend on the order (every candidate within the tie of the best
+    is evaluated in full, and ties go to the fixed order); a stopped reading's value
+    (an upper bound) does."""
     h, x0, y0, v0, psi0 = state[0], state[1], state[2], state[3], state[5]
     n = levels_ft.shape[0]
     cons = -min(min((x0 - constraint_box[0]) / constraint_box[3], (constraint_box[1] - x0) / constraint_box[3]),
@@ -95,11 +106,14 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     wind = wind_bound(wind_altitude_ft, wind_bounds, max(h - 0.5 * drop, 0.0))
     best, air = 1e300, band_air(pm, h, drop)
     tie = PLAN_TIE if bank_now == bank_now else 0.0
-    cand, n_cand = np.empty((3 * gammas.shape[0], 5)), 0
+    cand, n_cand = np.empty((3 * gammas.shape[0], 6)), 0
     n_t = t_levels_ft.shape[0]
     # the band above the terminal top arrives with its held gamma: read there at that gamma
     junction = n_t > 1 and abs(levels_ft[k] - t_levels_ft[n_t - 1]) < 1e-6
-    for c in range(gammas.shape[0]):
+    n_c = gammas.shape[0]
+    first, best_c = _first(out, n_c), -1
+    for step in range(n_c):
+        c = (first + step) % n_c
         good, ve, dp, tt = band_flight(pm, air, h, drop, v0, gammas[c], mus[c], limits[0], limits[1], limits[2],
                                        limits[3], k == zero, limits[4], limits[5])
         if not good:
@@ -110,33 +124,55 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
             if (side != 0) != (mus[c] != 0.0):
                 continue
             x1, y1, p1 = _arc(x0, y0, psi0, length, side * dp)
-            # the wind corners stop once one is no better than the best so far plus the
-            # tie (exact below it)
+            # the wind corners stop once one is worse than the best so far plus the tie
+            # (exact up to it)
+            bound = np.nextafter(best + tie, np.inf)
             if junction:
                 l, fv, m, fg = speed_gamma_cell(ve, gammas[c], t_axes)
-                worst, a, b = worst_corner5(t_values[n_t - 1], x1, y1, p1, l, fv, m, fg, tt, wind, t_axes, best + tie)
+                worst, a, b = worst_corner5(t_values[n_t - 1], x1, y1, p1, l, fv, m, fg, tt, wind, t_axes, bound)
             else:
-                worst, a, b = worst_corner(values[k], x1, y1, p1, ve, tt, wind, axes, best + tie)
-            if worst < best + tie:
+                worst, a, b = worst_corner(values[k], x1, y1, p1, ve, tt, wind, axes, bound)
+            if worst <= best + tie:
                 if fast < 0:
                     fast = 1 if _fast_inside(fast_vf, fmaps, h - 0.5 * drop, v0, gammas[c], w) else 0
                 if fast == 0:
                     break
-                n_cand = _record(cand, n_cand, worst, gammas[c], side * mus[c], wind[a], wind[2 + b])
-                best = min(best, worst)
+                n_cand = _record(cand, n_cand, worst, gammas[c], side * mus[c], wind[a], wind[2 + b], 3 * c + side + 1)
+                if worst < best:
+                    best, best_c = worst, c
                 if best < stop:
-                    out[0], out[1], out[2], out[3] = math.nan, math.nan, math.nan, math.nan
+                    _stopped(out, best_c)
                     return max(best, cons), on
     if best == 1e300:
         return max(OUTSIDE, cons), on
-    _choose(cand, n_cand, best, tie, bank_now, state[4], out)
+    _choose(cand, n_cand, best, tie, bank_now, state[4], out, best_c)
     return max(best, cons), on
 
 
 @nb.njit(cache=True)
-def _record(cand, n, value, gamma, bank, wx, wy):
-    """Append the candidate row (value, gamma, bank, W_x, W_y) at n; returns n + 1."""
-    cand[n, 0], cand[n, 1], cand[n, 2], cand[n, 3], cand[n, 4] = value, gamma, bank, wx, wy
+def _first(out, n_c):
+    """The pseudo-control a reading tries first: out[4] where out has that slot and it
+    names one of the n_c, else the first (module docstring of read: the warm start)."""
+    if out.shape[0] > 4 and 0.0 <= out[4] < n_c:
+        return int(out[4])
+    return 0
+
+
+@nb.njit(cache=True)
+def _stopped(out, best_c):
+    """A reading that stopped: no plan (out[:4] NaN); the pseudo-control that proved the
+    bound is the next reading's first (out[4], where out has it)."""
+    out[0], out[1], out[2], out[3] = math.nan, math.nan, math.nan, math.nan
+    if out.shape[0] > 4:
+        out[4] = best_c
+
+
+@nb.njit(cache=True)
+def _record(cand, n, value, gamma, bank, wx, wy, order):
+    """Append the candidate row (value, gamma, bank, W_x, W_y, order) at n; returns n + 1.
+    order: the row's rank in the fixed order (pseudo-control, then side), the tie-break
+    that makes the choice independent of the order the reading went in."""
+    cand[n, 0], cand[n, 1], cand[n, 2], cand[n, 3], cand[n, 4], cand[n, 5] = value, gamma, bank, wx, wy, order
     return n + 1
 
 
@@ -149,26 +185,31 @@ def _attitude_distance(bank, gamma, bank_now, gamma_now):
 
 
 @nb.njit(cache=True)
-def _choose(cand, n_cand, best, tie, bank_now, gamma_now, out):
+def _choose(cand, n_cand, best, tie, bank_now, gamma_now, out, best_c):
     """The plan (out: gamma, bank, W_x, W_y) among the candidate rows (value, gamma, bank,
-    W_x, W_y): with tie 0 the first of the best value; else, of those within tie of the
-    best, the one nearest the vehicle's bank bank_now and flight-path angle gamma_now (rad),
-    by _attitude_distance (then the lower value)."""
+    W_x, W_y, order): with tie 0 the best value; else, of those within tie of the best, the
+    one nearest the vehicle's bank bank_now and flight-path angle gamma_now (rad), by
+    _attitude_distance, then the lower value; exact ties to the lower order (the first in
+    the fixed order). out[4], where out has it, receives best_c, the pseudo-control of the
+    best value: the next reading's first."""
     pick = -1
     for r in range(n_cand):
         if cand[r, 0] > best + tie:
             continue
         if pick < 0:
             pick = r
-        elif tie == 0.0:
-            if cand[r, 0] < cand[pick, 0]:
-                pick = r
+            continue
+        if tie == 0.0:
+            d_r, d_p = 0.0, 0.0
         else:
             d_r = _attitude_distance(cand[r, 2], cand[r, 1], bank_now, gamma_now)
             d_p = _attitude_distance(cand[pick, 2], cand[pick, 1], bank_now, gamma_now)
-            if d_r < d_p - 1e-12 or (abs(d_r - d_p) <= 1e-12 and cand[r, 0] < cand[pick, 0]):
-                pick = r
+        if d_r < d_p - 1e-12 or (abs(d_r - d_p) <= 1e-12 and (
+                cand[r, 0] < cand[pick, 0] or (cand[r, 0] == cand[pick, 0] and cand[r, 5] < cand[pick, 5]))):
+            pick = r
     out[0], out[1], out[2], out[3] = cand[pick, 1], cand[pick, 2], cand[pick, 3], cand[pick, 4]
+    if out.shape[0] > 4:
+        out[4] = best_c
 
 
 @nb.njit(cache=True)
@@ -196,8 +237,11 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
     best, air = 1e300, terminal_air(pm, h, drop)
     s0, c0 = math.sin(psi0), math.cos(psi0)
     tie = PLAN_TIE if bank_now == bank_now else 0.0
-    cand, n_cand = np.empty((3 * gammas.shape[0], 5)), 0
-    for c in range(gammas.shape[0]):
+    cand, n_cand = np.empty((3 * gammas.shape[0], 6)), 0
+    n_c = gammas.shape[0]
+    first, best_c = _first(out, n_c), -1
+    for step in range(n_c):
+        c = (first + step) % n_c
         good, ve, ge, dp, tt, track = terminal_step(pm, air, h, drop, v0, gamma0, gammas[c], mus[c], limits[0],
                                                     limits[1], limits[2], limits[3], k == 0, limits[4], limits[5])
         if not good:
@@ -208,17 +252,18 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
             x1, y1 = arc_end(x0, y0, s0, c0, track, side * dp)
             l, fv, m, fg = speed_gamma_cell(ve, ge, t_axes)
             worst, a, b = worst_corner5(t_values[k], x1, y1, psi0 + side * dp, l, fv, m, fg, tt, wind, t_axes,
-                                        best + tie)
-            if worst < best + tie:
-                n_cand = _record(cand, n_cand, worst, gammas[c], side * mus[c], wind[a], wind[2 + b])
-                best = min(best, worst)
+                                        np.nextafter(best + tie, np.inf))
+            if worst <= best + tie:
+                n_cand = _record(cand, n_cand, worst, gammas[c], side * mus[c], wind[a], wind[2 + b], 3 * c + side + 1)
+                if worst < best:
+                    best, best_c = worst, c
                 if best < stop:
-                    out[0], out[1], out[2], out[3] = math.nan, math.nan, math.nan, math.nan
+                    _stopped(out, best_c)
                     return best
     if best == 1e300:  # no pseudo-control meets the limits: the plan is the hardest flare
         out[0], out[1], out[2], out[3] = gammas.max(), 0.0, 0.0, 0.0
         return OUTSIDE
-    _choose(cand, n_cand, best, tie, bank_now, state[4], out)
+    _choose(cand, n_cand, best, tie, bank_now, state[4], out, best_c)
     return max(best, OUTSIDE) if steep else best
 
 
@@ -241,8 +286,8 @@ def margin_one(state, fast_sign, energy, work, out, above):
     """Envelope.margin at one state for an energy-aware envelope, compiled in one call:
     min(fast margin, flare limit, slow margin), NaN off the grids. energy: the arguments
     of read after state, up to out (envelope.energy_read_args; their pm, alpha max and
-    sink limit are the flare limit's); work: float64 scratch of at least 6; out (4)
-    receives the slow reading's plan, as read's. above: -inf for the margin itself; else
+    sink limit are the flare limit's); work: float64 scratch of at least 6; out (4, or 5)
+    receives the slow reading's plan, as read's (and its warm start). above: -inf for the margin itself; else
     only whether the margin is above it is exact (Envelope.margin_exceeds): the slow
     reading stops once it proves so (read's stop_below), and is skipped where the fast
     margin or the flare limit already is not above it (out is then all NaN)."""

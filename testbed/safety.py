@@ -54,7 +54,11 @@ lead, a decision evaluates the present margin in full (it is logged) and asks of
 predicted and look-ahead states only whether their margin is above the threshold
 (Policy.margin_exceeds, Envelope.margin_exceeds: on an energy-aware envelope the reading
 stops at the first pseudo-control that proves it); the predicted state's command is
-evaluated only where the controller flies.
+evaluated only where the controller flies, and in full at once while it flies (it most
+often flies on). On an energy-aware envelope the present, predicted and look-ahead
+readings each keep their own plan buffer, so each starts from the pseudo-control that was
+best at its own state one decision before (energy_read.read's warm start: the same
+values and plans, less work).
 """
 
 import math
@@ -257,7 +261,7 @@ class Policy:
                                  control_mode=_mode(fast), stretch_h_ft=s_fh, stretch_gamma_rad=(s_g, c_g))
             self._fast_vf = lookup_args(fast)
             self._energy = energy_read_args(envelope)
-            self._plan = np.zeros(4)
+            self._plan = np.zeros(5)  # the reading's plan, and its warm start (energy_read.read)
             return
         self._signs = np.array([1.0 if _mode(vf) == "max" else -1.0 for vf in (fast, slow)])
         # paper_grid=0: the controller optimises over the exact breakpoint alphas whatever
@@ -423,11 +427,14 @@ class SafetyController:
         self.look_ahead_s = float(look_ahead_s)
         self.policy = Policy(envelope, problem, source)
         self._envelope, self._source = envelope, source
-        # an energy-aware envelope's look-ahead in one compiled call (_held_margin_exceeds):
-        # Envelope.margin_exceeds's reading arguments, with scratch buffers of its own
-        self._held = None
+        # an energy-aware envelope's look-ahead in one compiled call (_held_margin_exceeds)
+        # and its present margin (energy_read.margin_one, Envelope.margin's reading):
+        # Envelope.margin_exceeds's reading arguments, with scratch and plan buffers of
+        # their own, each plan buffer the warm start of its own kind of state (energy_read.read)
+        self._held = self._present = None
         if source != "6d" and self.policy._speed_axis:
-            self._held = (envelope._fast_sign, envelope._energy_args, np.empty(6), np.empty(4))
+            self._held = (envelope._fast_sign, envelope._energy_args, np.empty(6), np.zeros(5))
+            self._present = (envelope._fast_sign, envelope._energy_args, np.empty(6), np.zeros(5))
         self.interventions = []
         self.intervening = False
         self._state = np.empty(6)
@@ -448,10 +455,15 @@ class SafetyController:
         if self.lead_s > 0.0 and attitude is not None:
             margin = self.policy.evaluated_margin(s)  # the present margin, logged
             if margin is None:
-                margin = self._envelope.margin(s, self._source)
+                margin = (margin_one(s, *self._present, -math.inf) if self._present is not None
+                          else self._envelope.margin(s, self._source))
             rates = (attitude[2], attitude[3]) if len(attitude) > 2 else (0.0, 0.0)
             ahead = predict(self.policy._pm, s, attitude[0], rates[0], attitude[1], rates[1], attitude[0], attitude[1],
                             wind_fps[0], wind_fps[1], self.lead_s, self._loop)
+            if self.intervening and ahead[0] > 0.0:
+                # flying, the controller most often flies on, with the command there: read
+                # it in full at once (kept: the test below then reads no more there)
+                self.policy.evaluate(ahead, attitude[1])
             # every test below only asks "above the threshold?", and runs only where the
             # ones before it passed: the margin at the predicted state, then the look-ahead
             # (it can only lower the margin); the command is evaluated only if it flies

@@ -117,7 +117,7 @@ def test_the_margin_above_a_threshold_is_decided_as_the_margin_itself(small):
         for threshold in thresholds:
             assert env.margin_exceeds(s, threshold) == (margin > threshold), (s, threshold, margin)
             assert policy.margin_exceeds(s, threshold, bank) == (full[2] > threshold), (s, threshold, full)
-            stopped += bool(np.isnan(policy._plan).all())
+            stopped += bool(np.isnan(policy._plan[:4]).all())
             assert _same(policy.worst_wind(states[0]), wind0), (s, threshold)  # also: the next test reads afresh
             assert policy.margin_exceeds(s, threshold, bank) == (full[2] > threshold), (s, threshold, full)
             assert _same(policy.evaluate(s, bank), full), (s, threshold)
@@ -125,6 +125,32 @@ def test_the_margin_above_a_threshold_is_decided_as_the_margin_itself(small):
     assert stopped >= 300, stopped  # the readings did stop (else this tests nothing)
     margins = env.margin(states)
     np.testing.assert_array_equal(env.margin_exceeds(states, 0.0), margins > 0.0)  # many states at once
+
+
+def test_the_warm_start_changes_neither_the_value_nor_the_plan(small):
+    """energy_read.read's warm start (out's fifth slot: the pseudo-control tried first, left
+    at the best one): from any first pseudo-control the value and the plan are those of the
+    reading in the fixed order, with and without the vehicle's bank, above and below the
+    terminal top, and a reading that stops answers "below the bound?" the same."""
+    problem, env, _path, _file = small
+    args = envelope.energy_read_args(env)
+    n_c = args[6].shape[0]
+    rng = np.random.default_rng(13)
+    fixed, warm, stopped = np.zeros(4), np.zeros(5), 0
+    for s in _random_states(problem, 400, 9):
+        for bank in (math.nan, float(rng.uniform(-1.0, 1.0))):
+            value, on = energy_read.read(s, *args, fixed, bank)
+            for first in rng.choice(n_c, 3, replace=False):
+                warm[4] = first
+                assert energy_read.read(s, *args, warm, bank) == (value, on), (s, first)
+                assert _same(warm[:4], fixed), (s, first, warm, fixed)
+                assert 0 <= warm[4] < n_c and warm[4] == int(warm[4])
+            for bound in (value, np.nextafter(value, math.inf), value + 0.05):
+                warm[4] = rng.integers(n_c)
+                got, _on = energy_read.read(s, *args, warm, bank, bound)
+                assert (got < bound) == (value < bound), (s, bound, got, value)
+                stopped += bool(np.isnan(warm[:4]).all())
+    assert stopped >= 100, stopped  # readings did stop
 
 
 def test_the_compiled_look_ahead_is_the_steps_and_the_reading_one_by_one(small):
