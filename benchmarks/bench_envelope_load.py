@@ -1,13 +1,16 @@
-"""Envelope loading: testbed.envelope.load (read, content hash checked, Envelope built)
-against its floor, reading the file's arrays alone, side by side in one run.
+"""Envelope loading: testbed.envelope.load (the arrays mapped, content hash checked,
+Envelope built), the campaign worker's load of the file its parent verified (mapped, the
+hash not checked again), and the baseline, np.load reading (copying) every array of the
+file as envelope.load did until stop 25, side by side in one run.
 
     python benchmarks/bench_envelope_load.py [--scenario FILE] [--repeats R] [--json]
 
-Each campaign worker loads the envelope once before its first run, so this is most of a
+Each campaign worker loads the envelope once before its first run, so this was most of a
 worker's start-up (benchmarks/bench_campaign.py's first row). The envelope comes from the
 cache ($GLIDEBACK_CACHE; computed first if missing, not timed). The repeats alternate the
-two, so that the page cache is equally warm for both. Medians in seconds; prints one JSON
-object as its last line.
+three, so that the page cache is equally warm for all. A mapped array's pages are read
+when first touched, in the runs, so the first query costs a little more: what this does
+not time. Medians in seconds; prints one JSON object as its last line.
 """
 
 import argparse
@@ -38,20 +41,21 @@ def main():
     scn = scenario.load(args.scenario)
     problem = envelope.Problem.from_scenario(scn)
     _env, path, _loaded = envelope.compute_or_load(problem, cache_dir(), progress=lambda _m: None)
-    load_s, read_s = [], []
+    times = {"load": [], "worker_load": [], "read_arrays": []}
     envelope.load(path)  # warm-up: imports, page cache
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        envelope.load(path)
-        load_s.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        _read_arrays(path)
-        read_s.append(time.perf_counter() - t0)
+        for name, call in (("load", lambda: envelope.load(path)),
+                           ("worker_load", lambda: envelope.load(path, verify=False)),
+                           ("read_arrays", lambda: _read_arrays(path))):
+            t0 = time.perf_counter()
+            call()
+            times[name].append(time.perf_counter() - t0)
+    medians = {name: statistics.median(t) for name, t in times.items()}
     result = {"benchmark": "envelope-load", "scenario": scn.name,
               "file_mb": round(Path(path).stat().st_size / 2**20, 1),
-              "load_s_median": round(statistics.median(load_s), 3),
-              "read_arrays_s_median": round(statistics.median(read_s), 3),
-              "load_over_read": round(statistics.median(load_s) / statistics.median(read_s), 2),
+              **{f"{name}_s_median": round(m, 4) for name, m in medians.items()},
+              "load_over_read": round(medians["load"] / medians["read_arrays"], 3),
+              "worker_load_over_read": round(medians["worker_load"] / medians["read_arrays"], 4),
               "repeats": args.repeats, "statistic": "median"}
     if not args.json:
         for k, v in result.items():

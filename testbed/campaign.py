@@ -3,10 +3,11 @@ into one results store (`glideback campaign SCENARIO.toml`).
 
 Order of work, so that a bad input costs nothing: the scenario is validated and the
 output folder checked before anything is written; the envelope is computed or loaded
-once, here in the parent (cache `$GLIDEBACK_CACHE`, else ~/.cache/glideback), and copied
-to `OUT/envelope.npz`; then every run index missing from `OUT/results.sqlite` is flown:
-in this process (workers=1), in local worker processes (spawned, one numba and OpenMP
-thread each, the scenario and envelope loaded once per worker), or on a Dask cluster
+once, here in the parent (cache `$GLIDEBACK_CACHE`, else ~/.cache/glideback), and linked
+(a hard link; a copy across file systems) as `OUT/envelope.npz`; then every run index
+missing from `OUT/results.sqlite` is flown: in this process (workers=1), in local worker
+processes (spawned, one numba and OpenMP thread each, the scenario loaded once per worker
+and the envelope mapped from OUT/envelope.npz, its pages shared), or on a Dask cluster
 (the scenario object and the envelope file's bytes are sent to the workers, which need
 only the installed package and the vehicle folder at the same path). The parent commits
 each row as its run completes, appends the run to the campaign's rerun recording, and
@@ -143,6 +144,9 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     from testbed.flyrun import setup
     problem = envelope_mod.Problem.from_scenario(scn)
     env, env_cache_path, _loaded = envelope_mod.compute_or_load(problem, envelope_mod.cache_dir(), progress)
+    # the file this process has just read and verified (or written): the local workers
+    # map the campaign's link to it without hashing it again while it is the same file
+    verified = _identity(env_cache_path)
     setup(scn, env, out_dir / ENVELOPE_FILE)  # what fly_run checks once per scenario, checked before any output
     if previous is not None and previous["envelope_key"] != env.meta.get("key"):
         raise InputError(f"{out_dir}: the campaign there was flown with envelope {previous['envelope_key'][:16]}, "
@@ -156,7 +160,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
         (out_dir / RUNS_DIR).mkdir(exist_ok=True)
         env_path = out_dir / ENVELOPE_FILE
         if previous is None:
-            shutil.copyfile(env_cache_path, env_path)
+            _link_or_copy(env_cache_path, env_path)
             campaign = dict(name=scn.name, scenario_path=str(scn.source), scenario_text=text, scenario_sha256=sha,
                             seed=scn.raw["campaign"]["seed"], runs=scn.raw["campaign"]["runs"],
                             code_version=code_version(), envelope_key=env.meta.get("key", ""),
@@ -164,7 +168,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
             store = Store.create(out_dir / FILENAME, campaign)
         else:
             if not env_path.is_file():
-                shutil.copyfile(env_cache_path, env_path)
+                _link_or_copy(env_cache_path, env_path)
             store = Store.open(out_dir / FILENAME)
             if previous["code_version"] != code_version():
                 progress(f"note: the campaign was started with code {previous['code_version']}, "
@@ -189,7 +193,8 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
         try:
             try:
                 if local:  # the workers start up while this process opens the rerun recording
-                    pool = _Pool(workers or os.cpu_count(), scn, env, env_path, out_dir, todo, progress)
+                    pool = _Pool(workers or os.cpu_count(), scn, env, env_path, out_dir, todo, progress,
+                                 verified)
                 if scn.raw["logging"]["rerun"] and todo:
                     rerun_log = _Recording(out_dir, scn, env)
 
@@ -298,6 +303,30 @@ class _Recording:
 
 # Flying ----------------------------------------------------------------------------------------
 
+def _link_or_copy(source, target):
+    """target as a hard link to source (the envelope cache file: no copy of its hundreds of
+    MB, and the workers that map it share its pages), else (another file system) a copy.
+    Envelope files are replaced by a rename, never rewritten, so the link keeps the
+    campaign's envelope whatever becomes of the cache."""
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copyfile(source, target)
+
+
+def _identity(path):
+    """(device, inode, size, modification ns) of the file at path: the same file unchanged."""
+    st = os.stat(path)
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
+def _worker_envelope(path, verified):
+    """The envelope at path, mapped (envelope.load), its content hash checked unless the
+    file is still the one the parent verified (`verified`: its _identity then, or None)."""
+    from testbed import envelope as envelope_mod
+    return envelope_mod.load(path, verify=_identity(path) != verified)
+
+
 def _fly_one(scn, env, env_path, out_dir, k, rerun, part_tag=""):
     """One run through testbed.flyrun: (row, its FlightData for the rerun recording or None)."""
     from testbed.flyrun import fly_run
@@ -314,12 +343,14 @@ def _fly_serial(scn, env, env_path, out_dir, todo, finished):
 _WORKER = {}
 
 
-def _init_worker(scn, env_path, out_dir, tracks):
+def _init_worker(scn, env_path, out_dir, verified, tracks):
     """Process-pool initializer: one thread for numba and OpenMP (set before numba is first
     imported in this process), Ctrl-C left to the parent, SIGTERM finalising the run in
-    flight (_worker_sigterm), the envelope loaded once, and this worker's track file (the
-    run it flies) cleared. A crash (SIGSEGV and the like) prints the worker's Python stack
-    on the campaign's stderr (faulthandler): the pool reports only the signal."""
+    flight (_worker_sigterm), the envelope loaded once (mapped; its content hash checked
+    unless the file is still the one the parent verified, `verified` its _identity), and
+    this worker's track file (the run it flies) cleared. A crash (SIGSEGV and the like)
+    prints the worker's Python stack on the campaign's stderr (faulthandler): the pool
+    reports only the signal."""
     faulthandler.enable()
     os.environ["NUMBA_NUM_THREADS"] = "1"
     os.environ["OMP_NUM_THREADS"] = "1"
@@ -328,8 +359,7 @@ def _init_worker(scn, env_path, out_dir, tracks):
     sys.unraisablehook = _worker_unraisable
     track = Path(tracks, str(os.getpid()))
     track.write_text("")  # a reused pid must not inherit a dead worker's run
-    from testbed import envelope as envelope_mod
-    _WORKER.update(scn=scn, env=envelope_mod.load(env_path), env_path=env_path, out_dir=out_dir, track=track,
+    _WORKER.update(scn=scn, env=_worker_envelope(env_path, verified), env_path=env_path, out_dir=out_dir, track=track,
                    flying=False, stop=0, grace_over=False)
 
 
@@ -405,9 +435,9 @@ class _Pool:
     MAX_ATTEMPTS deaths is stored as an error row. `close()` stops: the workers of runs
     still in flight are terminated (SIGTERM) and joined."""
 
-    def __init__(self, workers, scn, env, env_path, out_dir, todo, progress):
+    def __init__(self, workers, scn, env, env_path, out_dir, todo, progress, verified=None):
         self.workers, self.scn, self.env, self.progress = min(workers, len(todo)), scn, env, progress
-        self.initargs = (scn, env_path, out_dir)
+        self.initargs = (scn, env_path, out_dir, verified)
         self.queue, self.deaths = list(reversed(todo)), {}
         self.pool, self.pending = None, {}
         self.tracks = tempfile.TemporaryDirectory(prefix="glideback-pool-")
@@ -621,7 +651,8 @@ def _dask_fly_locked(scn, env_bytes, env_sha, out_dir, k):
         tmp = env_path.with_name(f"{env_path.name}.{os.getpid()}.part")
         tmp.write_bytes(env_bytes)
         tmp.replace(env_path)
-        cached = _DASK_ENVELOPES[env_sha] = (envelope_mod.load(env_path), env_path)
+        # its bytes are the client's verified file's (the SHA-256 above): not hashed again
+        cached = _DASK_ENVELOPES[env_sha] = (envelope_mod.load(env_path, verify=False), env_path)
     env, env_path = cached
     Path(out_dir, RUNS_DIR).mkdir(parents=True, exist_ok=True)
     doomed = _test_kill_armed(k, out_dir)

@@ -40,8 +40,8 @@ the decomposition the margin is min(fast margin at (h, V, gamma), flare limit, s
 at (h, x, y, psi)) (testbed.queries); for 6D the 6D value.
 
 Files: one .npz holding every value function's arrays, their metadata and the cache key
-as JSON, loaded with allow_pickle=False (never executing code), with a content hash
-checked on load.
+as JSON, never unpickled (loading executes no code), with a content hash checked on
+load; its arrays are stored aligned and mapped, not copied, on load (testbed.arrayfile).
 """
 
 import hashlib
@@ -56,7 +56,7 @@ import numpy as np
 
 import reach
 from reach.specialize import PACKAGE_DIGEST
-from testbed import queries
+from testbed import arrayfile, queries
 from testbed.constraints import l_fast, l_slow, wrap_angle
 from testbed.errors import InputError
 from testbed.aero import alpha_for_lift_coefficient
@@ -472,7 +472,7 @@ class Envelope:
         arrays["content_hash"] = np.array(_hash_arrays(arrays))
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
+            arrayfile.write(f, arrays)  # an .npz whose arrays a reader maps (testbed.arrayfile)
         tmp.replace(path)
 
 
@@ -505,20 +505,23 @@ def _value_function(data, name):
                                slices=data[f"{name}__slices"] if has_slices else None)
 
 
-def load(path):
-    """The envelope that `glideback envelope` wrote (an .npz file). Raises InputError naming
-    the file if it is missing, not an envelope, or corrupted (its content hash does not
-    match). Never unpickles: loading executes no code from the file."""
+def load(path, verify=True):
+    """The envelope that `glideback envelope` wrote (an .npz file), its arrays mapped from
+    the file where it stores them aligned (testbed.arrayfile: copy-on-write, shared with
+    every process that maps the same file). Raises InputError naming the file if it is
+    missing, not an envelope, or corrupted (its content hash does not match). Never
+    unpickles: loading executes no code from the file. verify=False skips the content
+    hash (a pass over every byte): only for a file this process knows another one has just
+    verified, unchanged since (a campaign's workers, testbed.campaign)."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            data = {k: npz[k] for k in npz.files}
+        data = arrayfile.read(path)
     except FileNotFoundError:
         raise InputError(f"{path}: envelope file not found") from None
     except Exception as exc:  # zip, header or dtype errors: a damaged or foreign file
         raise InputError(f"{path}: not a readable envelope file ({type(exc).__name__}: {exc})") from None
     try:
-        if str(data["content_hash"]) != _hash_arrays(data):
+        if verify and str(data["content_hash"]) != _hash_arrays(data):
             raise ValueError("content hash mismatch (file corrupted or edited)")
         meta = json.loads(str(data["meta"]))
         if meta.get("format") != FORMAT_VERSION:

@@ -22,9 +22,10 @@ import types
 from multiprocessing import get_context
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from testbed import campaign, scenario
+from testbed import campaign, envelope, scenario
 from testbed.campaign import TEST_KILL_ENV, WORKER_LOST, run_campaign
 from testbed.cli import main
 from testbed.errors import InputError
@@ -313,9 +314,31 @@ def test_sigterm_stops_like_ctrl_c_and_leaves_no_process(setup, cache, workers, 
     assert not list((out / "runs").glob("*.interrupted.mcap")) and not list((out / "runs").glob("*.part"))
 
 
+def test_the_campaign_links_its_envelope_and_workers_trust_only_that_file(setup, tmp_path):
+    """OUT/envelope.npz is a hard link to the cache file the campaign loaded (no copy; the
+    workers that map it share its pages), and a worker skips the content hash only while
+    the file is the one the parent verified: a file changed since (here corrupted in a
+    copy put in its place) is checked and refused."""
+    from testbed.errors import InputError
+    env_path = next((setup[1] / "serial").glob("envelope.npz"))
+    cached = [p for p in (setup[1] / "cache").glob("envelope-*.npz") if os.path.samefile(p, env_path)]
+    assert len(cached) == 1 and env_path.stat().st_nlink >= 2, (cached, env_path.stat().st_nlink)
+    verified = campaign._identity(env_path)
+    env = campaign._worker_envelope(env_path, verified)
+    reference = envelope.load(env_path)
+    assert np.array_equal(env.slow.values, reference.slow.values) and env.meta == reference.meta
+    changed = tmp_path / "envelope.npz"
+    raw = bytearray(env_path.read_bytes())
+    at = raw.index(b"slow__values.npy") + 4096  # inside the slow values' data
+    raw[at] ^= 0xFF
+    changed.write_bytes(bytes(raw))
+    with pytest.raises(InputError, match="content hash"):
+        campaign._worker_envelope(changed, verified)
+
+
 def _fly_in_a_worker(scn, env_path, out, tracks, k):
     """What a pool worker does with run k (a spawned process's target)."""
-    campaign._init_worker(scn, env_path, out, tracks)
+    campaign._init_worker(scn, env_path, out, None, tracks)
     campaign._worker_fly(k)
 
 
@@ -347,7 +370,7 @@ def test_a_worker_stopped_by_sigterm_in_a_run_finalises_its_log(setup, cache, tm
 def _send_in_a_worker(scn, env_path, out, tracks, pipe):
     """A pool worker blocked sending 1 MB into a pipe nobody reads (a spawned target), as
     one sending its result to a pool that has stopped reading."""
-    campaign._init_worker(scn, env_path, out, tracks)
+    campaign._init_worker(scn, env_path, out, None, tracks)
     pipe.send_bytes(b"x" * 2**20)
 
 
