@@ -1052,32 +1052,37 @@ def cache_dir():
     return Path(os.environ.get("GLIDEBACK_CACHE") or Path.home() / ".cache" / "glideback")
 
 
-MIN_BOX_NODES = 3  # slow-grid nodes across the touchdown box, along x and along y, at the least
+MIN_BOX_NODES = 3  # slow-grid nodes across the touchdown box (x, y) and within its heading limit (psi), at the least
 
 
 def unresolved_box(problem):
     """A warning (str) when a reach-avoid slow grid places fewer than MIN_BOX_NODES nodes
-    across the touchdown box along x or y, else None. Its target is the box at h = 0, and
-    a grid that does not resolve the box has a (nearly) empty capture basin: the schema's
-    default slow grid, 30 points over +-10,000 ft with a 500 ft stretch, has 1 and 1, and
+    across the touchdown box along x or y, or within the heading limit it aims for along
+    psi, else None. Its target is the box at h = 0, and a grid that does not resolve the
+    box has a (nearly) empty capture basin: the schema's default slow grid, 30 points over
+    +-10,000 ft with a 500 ft stretch, has 1 and 1 (and 1 heading node, 12 deg apart), and
     22 of its 10 million nodes are inside; quickstart.toml's has 4 and 3 (x from -100 to 75
-    ft, its long_margin_ft 25), the coarse test grid 3 and 3."""
+    ft, its long_margin_ft 25) and 3 headings (5 deg apart, within +-7.5 deg), the coarse
+    test grid 3, 3 and 3."""
     if problem.spec["formulation"] != "reach-avoid":
         return None
     names = ("h", "x", "y", "psi")
     grid, maps = slow_grid(problem, True), stretches(problem, names, True)
-    td, long_ft = problem.touchdown, aim(problem)[0]  # the aimed box: x short of its far end
+    td, (long_ft, heading_rad) = problem.touchdown, aim(problem)  # the aimed box and heading limit
     x, y = (to_physical(grid.coordinate_vectors[k], *maps[k]) for k in (1, 2))
+    psi_limit = td.psi_half_rad - heading_rad
     counts = [int(np.count_nonzero((x >= -td.x_half_ft) & (x <= td.x_half_ft - long_ft))),
-              int(np.count_nonzero(np.abs(y) <= td.y_half_ft))]
+              int(np.count_nonzero(np.abs(y) <= td.y_half_ft)),
+              int(np.count_nonzero(np.abs(wrap_angle(grid.coordinate_vectors[3])) <= psi_limit + 1e-9))]
     if min(counts) >= MIN_BOX_NODES:
         return None
-    return (f"warning: the slow grid {tuple(problem.spec['slow_grid'])} has {counts[0]} node(s) along x and "
-            f"{counts[1]} along y inside the touchdown box it aims for (x from {-td.x_half_ft:g} to "
-            f"{td.x_half_ft - long_ft:g} ft, |y| <= {td.y_half_ft:g} ft), fewer than {MIN_BOX_NODES}: the "
-            "target is not resolved and the envelope will be (nearly) empty. Refine [envelope] slow_grid, or "
-            "concentrate its nodes at the box with a smaller position_stretch_ft (quickstart.toml: slow_grid = "
-            "[31, 51, 37, 72], 200 ft, 4 and 3 nodes in the box it aims for)")
+    return (f"warning: the slow grid {tuple(problem.spec['slow_grid'])} has {counts[0]} node(s) along x, "
+            f"{counts[1]} along y and {counts[2]} along psi inside the touchdown box and heading limit it aims "
+            f"for (x from {-td.x_half_ft:g} to {td.x_half_ft - long_ft:g} ft, |y| <= {td.y_half_ft:g} ft, |psi| "
+            f"<= {math.degrees(psi_limit):g} deg), fewer than {MIN_BOX_NODES} along one of them: the target is not "
+            "resolved and the envelope will be (nearly) empty. Refine [envelope] slow_grid, or concentrate its "
+            "position nodes at the box with a smaller position_stretch_ft (quickstart.toml: slow_grid = "
+            "[31, 51, 37, 72], 200 ft, 4, 3 and 3 nodes in the box and heading limit it aims for)")
 
 
 def compute_or_load(problem, cache_dir, progress=print):

@@ -162,15 +162,22 @@ def test_cache_reuses_only_a_matching_intact_envelope(tmp_path):
 
 def test_a_slow_grid_that_does_not_resolve_the_touchdown_box_is_reported(tmp_path, coarse):
     """The reach-avoid target is the box at h = 0: a slow grid with fewer than
-    MIN_BOX_NODES nodes across it along x or y is reported before any computing, and
-    whenever its envelope is loaded (the schema's default grid has 1 and 1)."""
+    MIN_BOX_NODES nodes across it along x or y, or within its heading limit along psi, is
+    reported before any computing, and whenever its envelope is loaded (the schema's
+    default grid has 1, 1 and 1)."""
     _path, _scn, problem, _env, _file = coarse
     assert envelope.unresolved_box(problem) is None  # 3 and 3
     (tmp_path / "default.toml").write_text('name = "d"\n')
     default = envelope.Problem.from_scenario(scenario.load(tmp_path / "default.toml"))
     message = envelope.unresolved_box(default)
-    assert "slow grid (30, 30, 30, 30) has 1 node(s) along x and 1 along y" in message, message
+    assert "slow grid (30, 30, 30, 30) has 1 node(s) along x, 1 along y and 1 along psi" in message, message
     assert "slow_grid" in message and "position_stretch_ft" in message
+    # the box resolved, the heading limit not: 24 headings are 15 deg apart, one within +-10 deg
+    coarse_text = (scenario.PROJECT_ROOT / "scenarios" / "coarse-test.toml").read_text()
+    assert "slow_grid = [13, 33, 25, 48]" in coarse_text
+    (tmp_path / "psi.toml").write_text(coarse_text.replace("slow_grid = [13, 33, 25, 48]", "slow_grid = [13, 33, 25, 24]"))
+    message = envelope.unresolved_box(envelope.Problem.from_scenario(scenario.load(tmp_path / "psi.toml")))
+    assert message is not None and "3 node(s) along x, 3 along y and 1 along psi" in message, message
     (tmp_path / "paper.toml").write_text('name = "p"\n[envelope]\nformulation = "paper"\n')
     paper = envelope.Problem.from_scenario(scenario.load(tmp_path / "paper.toml"))
     assert envelope.unresolved_box(paper) is None  # viability with cones: not a capture basin of the box
