@@ -46,14 +46,18 @@ def write(fileobj, arrays):
 def read(path):
     """{name: array} of the .npz at path: the stored members whose data lies on an
     ALIGN-byte boundary (as `write` leaves them) mapped copy-on-write from the file (writes
-    stay in this process), the others read. Raises (zipfile.BadZipFile, ValueError, OSError)
-    on a damaged file."""
+    stay in this process), the others read, and all of them where the file cannot be
+    mapped. Raises (zipfile.BadZipFile, ValueError, OSError) on a damaged file."""
     arrays = {}
     with open(path, "rb") as f, zipfile.ZipFile(f) as zf:
-        mapped = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_COPY)
+        try:
+            mapped = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_COPY)
+        except OSError:  # a file system that cannot map files: every member read
+            mapped = None
         for info in zf.infolist():
             name = info.filename.removesuffix(".npy")
-            array = _mapped_member(f, mapped, info) if info.compress_type == zipfile.ZIP_STORED else None
+            stored = mapped is not None and info.compress_type == zipfile.ZIP_STORED
+            array = _mapped_member(f, mapped, info) if stored else None
             if array is None:
                 with zf.open(info) as member:
                     array = np.lib.format.read_array(member, allow_pickle=False)

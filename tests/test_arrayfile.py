@@ -67,6 +67,17 @@ def test_a_file_np_savez_wrote_is_read_too(tmp_path):
         assert back[name].dtype == array.dtype and np.array_equal(back[name], array), name
 
 
+def test_a_file_that_cannot_be_mapped_is_read(tmp_path, monkeypatch):
+    path = _written(tmp_path)
+
+    def refuse(*_args, **_kwargs):
+        raise OSError("no mmap on this file system")
+    monkeypatch.setattr(arrayfile.mmap, "mmap", refuse)
+    back = arrayfile.read(path)
+    for name, array in ARRAYS.items():
+        assert back[name].dtype == array.dtype and np.array_equal(back[name], array), name
+
+
 def test_object_arrays_are_refused_both_ways(tmp_path):
     with pytest.raises(ValueError, match="object arrays"):
         _written(tmp_path, {"bad": np.array([{"a": 1}], dtype=object)})
