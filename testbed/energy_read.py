@@ -72,7 +72,7 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     first (then the others in their order, from it on) and leaves there the one of the
     best value (of a stopped reading: the one that proved the bound). A caller that keeps
     one buffer per kind of query (the controller's present, predicted and look-ahead
-    states) reads, 1/30 s after the last reading, a state near its last one, whose best
+    states) reads, one decision after the last reading, a state near its last one, whose best
     pseudo-control is most often the same: tried first, it proves a stop at once, and the
     best so far it gives prunes the other pseudo-controls' wind corners sooner. The value
     and the plan do not depend on the order (every candidate within the tie of the best
@@ -152,7 +152,7 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
 @nb.njit(cache=True)
 def _first(out, n_c):
     """The pseudo-control a reading tries first: out[4] where out has that slot and it
-    names one of the n_c, else the first (module docstring of read: the warm start)."""
+    names one of the n_c, else the first (read's docstring: the warm start)."""
     if out.shape[0] > 4 and 0.0 <= out[4] < n_c:
         return int(out[4])
     return 0
