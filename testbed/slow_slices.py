@@ -31,12 +31,45 @@ def slow_margins(env, states):
     if not has_speed_axis(env):
         return sign * np.asarray(env.slow.value(points), dtype=np.float64)
     grid = env.slow.grid
-    best = env.slow.values.max(axis=4) if sign > 0 else env.slow.values.min(axis=4)
-    projected = reach.ValueFunction(reach.Grid(grid.lo[:4], grid.hi[:4], grid.shape[:4], periodic=(3,)),
-                                    best, dict(env.slow.metadata, speed_axis=False))
     levels_ft = np.asarray(env.slow.metadata["levels_ft"], dtype=np.float64)
     points[:, 0] = np.interp(states[:, 0], levels_ft, grid.coordinate_vectors[0])
+    block, sub = _covering_block(reach.Grid(grid.lo[:4], grid.hi[:4], grid.shape[:4], periodic=(3,)), points)
+    values = env.slow.values[block]
+    best = values.max(axis=4) if sign > 0 else values.min(axis=4)
+    projected = reach.ValueFunction(sub, best, dict(env.slow.metadata, speed_axis=False))
     return sign * np.asarray(projected.value(points), dtype=np.float64)
+
+
+MIN_BLOCK_NODES = 4  # nodes per axis that reach.Grid asks of a grid
+
+
+def _covering_block(grid, points):
+    """(index slices, sub-grid): the block of grid's nodes around every finite point (n,
+    ndim), one node of room on each side, as a grid of its own, so that the projection
+    over V is made on the nodes the interpolation reads, not on all of them: a slice of
+    the figures or the rerun recording reads 2 y and 2 psi nodes of the quickstart
+    envelope's 37 and 72, and the whole projection was 0.8 s of a campaign's start.
+    Interpolated on the block, the points read the same values (the block's nodes are the
+    grid's, its bounds the grid's where it reaches them). A periodic axis whose points
+    come within a cell of its seam is kept whole and periodic."""
+    slices, lo, hi, shape, periodic = [], [], [], [], []
+    for k, n in enumerate(grid.shape):
+        at = points[:, k][np.isfinite(points[:, k])]
+        cells = (at - grid.lo[k]) / grid.spacing[k]
+        i0 = max(int(np.floor(cells.min())) - 1, 0) if at.size else 0
+        i1 = min(int(np.ceil(cells.max())) + 1, n - 1) if at.size else n - 1
+        while i1 - i0 < MIN_BLOCK_NODES - 1:  # reach.Grid's least nodes an axis
+            i0, i1 = (i0, i1 + 1) if i1 < n - 1 else (i0 - 1, i1)
+        whole = grid.periodic[k] and not (at.size and cells.min() >= 1.0 and cells.max() <= n - 2.0)
+        if whole:
+            i0, i1 = 0, n - 1
+        slices.append(slice(i0, i1 + 1))
+        shape.append(i1 - i0 + 1)
+        periodic.append(grid.periodic[k] and whole)
+        lo.append(grid.lo[k] + i0 * grid.spacing[k] if i0 > 0 else grid.lo[k])
+        hi.append(grid.hi[k] if whole or (i1 == n - 1 and not grid.periodic[k]) else grid.lo[k] + i1 * grid.spacing[k])
+    sub = reach.Grid(lo, hi, tuple(shape), periodic=tuple(k for k, p in enumerate(periodic) if p))
+    return tuple(slices), sub
 
 
 def safe_share(env, problem):

@@ -291,6 +291,44 @@ def test_the_pictures_projection_agrees_with_the_controllers_reading(small):
     assert np.mean(agree) > 0.9 and np.mean(agree[np.abs(read) > 0.1]) > 0.95
 
 
+def test_the_pictures_projection_is_made_on_the_nodes_it_reads(small):
+    """slow_margins projects over V only the block of nodes its points need
+    (slow_slices._covering_block): the same margins as the projection of the whole value,
+    to rounding, NaN where it is NaN: on a rerun-recording slice (y = 0, psi = 0), an (x,
+    y) slice at one height, random states (the whole periodic psi axis), states at the psi
+    seam, off the x and y axes, and a NaN state."""
+    _problem, env, _path, _file = small
+    grid = env.slow.grid
+    whole = reach.ValueFunction(reach.Grid(grid.lo[:4], grid.hi[:4], grid.shape[:4], periodic=(3,)),
+                                env.slow.values.min(axis=4), dict(env.slow.metadata, speed_axis=False))
+    levels_ft = np.asarray(env.slow.metadata["levels_ft"], dtype=np.float64)
+    rng = np.random.default_rng(21)
+    x, h = np.meshgrid(np.linspace(-12000.0, 3000.0, 61), np.linspace(0.0, 1500.0, 41))
+    profile = np.zeros((x.size, 6))
+    profile[:, 0], profile[:, 1] = h.ravel(), x.ravel()
+    x, y = np.meshgrid(np.linspace(-12000.0, 3000.0, 41), np.linspace(-4000.0, 4000.0, 41))
+    plan = np.zeros((x.size, 6))
+    plan[:, 0], plan[:, 1], plan[:, 2], plan[:, 5] = 600.0, x.ravel(), y.ravel(), 0.3
+    scattered = np.zeros((500, 6))
+    scattered[:, 0] = rng.uniform(0.0, 1500.0, 500)
+    scattered[:, 1] = rng.uniform(-12000.0, 3000.0, 500)
+    scattered[:, 2] = rng.uniform(-5000.0, 5000.0, 500)
+    scattered[:, 5] = rng.uniform(-math.pi, math.pi, 500)
+    seam = scattered[:50].copy()
+    seam[:, 5] = rng.choice([-1.0, 1.0], 50) * rng.uniform(math.pi - 0.05, math.pi, 50)
+    off = scattered[:40].copy()
+    off[:20, 1], off[20:, 2] = 1e6, -1e6
+    odd = scattered[:3].copy()
+    odd[1, 1] = np.nan
+    for states in (profile, plan, scattered, seam, off, odd):
+        points = env.grid_state(states)[:, [0, 1, 2, 5]]
+        points[:, 0] = np.interp(states[:, 0], levels_ft, grid.coordinate_vectors[0])
+        expected = -np.asarray(whole.value(points), dtype=np.float64)
+        got = slow_slices.slow_margins(env, states)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9, equal_nan=True)
+    assert np.isnan(slow_slices.slow_margins(env, off)).all()
+
+
 def _with_values(env, values):
     slow = reach.ValueFunction(env.slow.grid, values.astype(np.float32), env.slow.metadata)
     return envelope.Envelope(env.fast, slow, None, env.meta)
