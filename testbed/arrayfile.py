@@ -67,7 +67,8 @@ def read(path):
 
 def _mapped_member(f, mapped, info):
     """The member's array as a view of `mapped`, or None where it cannot be one (its data
-    not aligned, Fortran order, a header version this reader does not parse)."""
+    not aligned, Fortran order, items of no size, a header version this reader does not
+    parse)."""
     f.seek(info.header_offset)
     signature, name_length, extra_length = _LOCAL_HEADER.unpack(f.read(_LOCAL_HEADER.size))
     if signature != b"PK\x03\x04":
@@ -81,7 +82,7 @@ def _mapped_member(f, mapped, info):
     start = f.tell()
     if dtype.hasobject:
         raise ValueError(f"member {info.filename}: object arrays are refused (they would need unpickling)")
-    if fortran or start % ALIGN:
+    if fortran or start % ALIGN or dtype.itemsize == 0:
         return None
     count = int(np.prod(shape, dtype=np.int64))
     if start + count * dtype.itemsize > info.header_offset + _LOCAL_HEADER.size + name_length + extra_length \

@@ -651,8 +651,9 @@ def _dask_fly_locked(scn, env_bytes, env_sha, out_dir, k):
         tmp = env_path.with_name(f"{env_path.name}.{os.getpid()}.part")
         tmp.write_bytes(env_bytes)
         tmp.replace(env_path)
-        # its bytes are the client's verified file's (the SHA-256 above): not hashed again
-        cached = _DASK_ENVELOPES[env_sha] = (envelope_mod.load(env_path, verify=False), env_path)
+        # checked (the SHA-256 above covers the transfer only: a resumed campaign's
+        # envelope.npz is a file the client has not verified)
+        cached = _DASK_ENVELOPES[env_sha] = (envelope_mod.load(env_path), env_path)
     env, env_path = cached
     Path(out_dir, RUNS_DIR).mkdir(parents=True, exist_ok=True)
     doomed = _test_kill_armed(k, out_dir)

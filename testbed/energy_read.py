@@ -76,8 +76,8 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     pseudo-control is most often the same: tried first, it proves a stop at once, and the
     best so far it gives prunes the other pseudo-controls' wind corners sooner. The value
     and the plan do not depend on the order (every candidate within the tie of the best
-    is evaluated in full, and ties go to the fixed order); a stopped reading's value
-    (an upper bound) does."""
+    is evaluated in full, and the plan is chosen scanning them in the fixed order); a
+    stopped reading's value (an upper bound) does."""
     h, x0, y0, v0, psi0 = state[0], state[1], state[2], state[3], state[5]
     n = levels_ft.shape[0]
     cons = -min(min((x0 - constraint_box[0]) / constraint_box[3], (constraint_box[1] - x0) / constraint_box[3]),
@@ -106,7 +106,7 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     wind = wind_bound(wind_altitude_ft, wind_bounds, max(h - 0.5 * drop, 0.0))
     best, air = 1e300, band_air(pm, h, drop)
     tie = PLAN_TIE if bank_now == bank_now else 0.0
-    cand, n_cand = np.empty((3 * gammas.shape[0], 6)), 0
+    cand = _candidates(gammas.shape[0])
     n_t = t_levels_ft.shape[0]
     # the band above the terminal top arrives with its held gamma: read there at that gamma
     junction = n_t > 1 and abs(levels_ft[k] - t_levels_ft[n_t - 1]) < 1e-6
@@ -137,7 +137,7 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
                     fast = 1 if _fast_inside(fast_vf, fmaps, h - 0.5 * drop, v0, gammas[c], w) else 0
                 if fast == 0:
                     break
-                n_cand = _record(cand, n_cand, worst, gammas[c], side * mus[c], wind[a], wind[2 + b], 3 * c + side + 1)
+                _record(cand, 3 * c + side + 1, worst, gammas[c], side * mus[c], wind[a], wind[2 + b])
                 if worst < best:
                     best, best_c = worst, c
                 if best < stop:
@@ -145,7 +145,7 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
                     return max(best, cons), on
     if best == 1e300:
         return max(OUTSIDE, cons), on
-    _choose(cand, n_cand, best, tie, bank_now, state[4], out, best_c)
+    _choose(cand, best, tie, bank_now, state[4], out, best_c)
     return max(best, cons), on
 
 
@@ -168,12 +168,19 @@ def _stopped(out, best_c):
 
 
 @nb.njit(cache=True)
-def _record(cand, n, value, gamma, bank, wx, wy, order):
-    """Append the candidate row (value, gamma, bank, W_x, W_y, order) at n; returns n + 1.
-    order: the row's rank in the fixed order (pseudo-control, then side), the tie-break
-    that makes the choice independent of the order the reading went in."""
-    cand[n, 0], cand[n, 1], cand[n, 2], cand[n, 3], cand[n, 4], cand[n, 5] = value, gamma, bank, wx, wy, order
-    return n + 1
+def _candidates(n_c):
+    """The candidate rows (value, gamma, bank, W_x, W_y) of a reading, one slot per
+    pseudo-control and side in the fixed order (3 c + side + 1), all empty (value NaN):
+    filled in whatever order the reading goes, chosen from in the fixed one (_choose)."""
+    cand = np.empty((3 * n_c, 5))
+    cand[:, 0] = np.nan
+    return cand
+
+
+@nb.njit(cache=True)
+def _record(cand, slot, value, gamma, bank, wx, wy):
+    """Fill the candidate row (value, gamma, bank, W_x, W_y) at its slot."""
+    cand[slot, 0], cand[slot, 1], cand[slot, 2], cand[slot, 3], cand[slot, 4] = value, gamma, bank, wx, wy
 
 
 @nb.njit(cache=True)
@@ -185,28 +192,28 @@ def _attitude_distance(bank, gamma, bank_now, gamma_now):
 
 
 @nb.njit(cache=True)
-def _choose(cand, n_cand, best, tie, bank_now, gamma_now, out, best_c):
-    """The plan (out: gamma, bank, W_x, W_y) among the candidate rows (value, gamma, bank,
-    W_x, W_y, order): with tie 0 the best value; else, of those within tie of the best, the
-    one nearest the vehicle's bank bank_now and flight-path angle gamma_now (rad), by
-    _attitude_distance, then the lower value; exact ties to the lower order (the first in
-    the fixed order). out[4], where out has it, receives best_c, the pseudo-control of the
-    best value: the next reading's first."""
+def _choose(cand, best, tie, bank_now, gamma_now, out, best_c):
+    """The plan (out: gamma, bank, W_x, W_y) among the filled candidate rows (value, gamma,
+    bank, W_x, W_y; _candidates), scanned in the fixed order: with tie 0 the first of the
+    best value; else, of those within tie of the best, the one nearest the vehicle's bank
+    bank_now and flight-path angle gamma_now (rad), by _attitude_distance (then the lower
+    value). Every row within the tie is filled whatever order the reading went in, so the
+    scan, and the plan, are the fixed order's. out[4], where out has it, receives best_c,
+    the pseudo-control of the best value: the next reading's first."""
     pick = -1
-    for r in range(n_cand):
-        if cand[r, 0] > best + tie:
+    for r in range(cand.shape[0]):
+        if not cand[r, 0] <= best + tie:  # empty (NaN) or beyond the tie
             continue
         if pick < 0:
             pick = r
-            continue
-        if tie == 0.0:
-            d_r, d_p = 0.0, 0.0
+        elif tie == 0.0:
+            if cand[r, 0] < cand[pick, 0]:
+                pick = r
         else:
             d_r = _attitude_distance(cand[r, 2], cand[r, 1], bank_now, gamma_now)
             d_p = _attitude_distance(cand[pick, 2], cand[pick, 1], bank_now, gamma_now)
-        if d_r < d_p - 1e-12 or (abs(d_r - d_p) <= 1e-12 and (
-                cand[r, 0] < cand[pick, 0] or (cand[r, 0] == cand[pick, 0] and cand[r, 5] < cand[pick, 5]))):
-            pick = r
+            if d_r < d_p - 1e-12 or (abs(d_r - d_p) <= 1e-12 and cand[r, 0] < cand[pick, 0]):
+                pick = r
     out[0], out[1], out[2], out[3] = cand[pick, 1], cand[pick, 2], cand[pick, 3], cand[pick, 4]
     if out.shape[0] > 4:
         out[4] = best_c
@@ -237,7 +244,7 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
     best, air = 1e300, terminal_air(pm, h, drop)
     s0, c0 = math.sin(psi0), math.cos(psi0)
     tie = PLAN_TIE if bank_now == bank_now else 0.0
-    cand, n_cand = np.empty((3 * gammas.shape[0], 6)), 0
+    cand = _candidates(gammas.shape[0])
     n_c = gammas.shape[0]
     first, best_c = _first(out, n_c), -1
     for step in range(n_c):
@@ -254,7 +261,7 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
             worst, a, b = worst_corner5(t_values[k], x1, y1, psi0 + side * dp, l, fv, m, fg, tt, wind, t_axes,
                                         np.nextafter(best + tie, np.inf))
             if worst <= best + tie:
-                n_cand = _record(cand, n_cand, worst, gammas[c], side * mus[c], wind[a], wind[2 + b], 3 * c + side + 1)
+                _record(cand, 3 * c + side + 1, worst, gammas[c], side * mus[c], wind[a], wind[2 + b])
                 if worst < best:
                     best, best_c = worst, c
                 if best < stop:
@@ -263,7 +270,7 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
     if best == 1e300:  # no pseudo-control meets the limits: the plan is the hardest flare
         out[0], out[1], out[2], out[3] = gammas.max(), 0.0, 0.0, 0.0
         return OUTSIDE
-    _choose(cand, n_cand, best, tie, bank_now, state[4], out, best_c)
+    _choose(cand, best, tie, bank_now, state[4], out, best_c)
     return max(best, OUTSIDE) if steep else best
 
 

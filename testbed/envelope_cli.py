@@ -128,7 +128,11 @@ def _run(args, scn, problem, out, progress, fast_sizes, slow_sizes):
 
     env, path, _loaded = _envelope(problem, progress, f"{scn.name}:")
     copy = out / "envelope.npz"
-    shutil.copyfile(path, copy)
+    # a new file renamed into place, never a rewrite of the old one: a campaign's
+    # envelope.npz is a hard link to the cache's file, which a rewrite would change too
+    part = copy.with_name(copy.name + ".part")
+    shutil.copyfile(path, part)
+    part.replace(copy)
     written = [copy]
     shares = {"fast (h, V, gamma)": convergence.safe_volume(problem, env.fast, convergence.FAST_AXES),
               "slow (h, x, y, psi)": slow_slices.safe_share(env, problem)}

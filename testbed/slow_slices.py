@@ -55,14 +55,15 @@ def _covering_block(grid, points):
     slices, lo, hi, shape, periodic = [], [], [], [], []
     for k, n in enumerate(grid.shape):
         at = points[:, k][np.isfinite(points[:, k])]
-        cells = (at - grid.lo[k]) / grid.spacing[k]
-        i0 = max(int(np.floor(cells.min())) - 1, 0) if at.size else 0
-        i1 = min(int(np.ceil(cells.max())) + 1, n - 1) if at.size else n - 1
-        while i1 - i0 < MIN_BLOCK_NODES - 1:  # reach.Grid's least nodes an axis
-            i0, i1 = (i0, i1 + 1) if i1 < n - 1 else (i0 - 1, i1)
-        whole = grid.periodic[k] and not (at.size and cells.min() >= 1.0 and cells.max() <= n - 2.0)
+        cells = np.clip((at - grid.lo[k]) / grid.spacing[k], -1.0, float(n))  # off the axis: past its end
+        whole = not at.size or (grid.periodic[k] and not (cells.min() >= 1.0 and cells.max() <= n - 2.0))
         if whole:
             i0, i1 = 0, n - 1
+        else:
+            i0 = min(max(int(np.floor(cells.min())) - 1, 0), n - 1)
+            i1 = max(min(int(np.ceil(cells.max())) + 1, n - 1), 0)
+            i1 = min(max(i1, i0 + MIN_BLOCK_NODES - 1), n - 1)  # reach.Grid's least nodes an axis
+            i0 = max(min(i0, i1 - MIN_BLOCK_NODES + 1), 0)
         slices.append(slice(i0, i1 + 1))
         shape.append(i1 - i0 + 1)
         periodic.append(grid.periodic[k] and whole)

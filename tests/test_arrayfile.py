@@ -78,6 +78,13 @@ def test_a_file_that_cannot_be_mapped_is_read(tmp_path, monkeypatch):
         assert back[name].dtype == array.dtype and np.array_equal(back[name], array), name
 
 
+def test_items_of_no_size_are_read_not_mapped(tmp_path):
+    arrays = {"void": np.zeros((3,), dtype="V0"), "after": np.arange(4.0)}
+    back = arrayfile.read(_written(tmp_path, arrays))
+    assert back["void"].dtype == np.dtype("V0") and back["void"].shape == (3,)
+    assert np.array_equal(back["after"], arrays["after"])
+
+
 def test_object_arrays_are_refused_both_ways(tmp_path):
     with pytest.raises(ValueError, match="object arrays"):
         _written(tmp_path, {"bad": np.array([{"a": 1}], dtype=object)})

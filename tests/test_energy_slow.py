@@ -320,13 +320,15 @@ def test_the_pictures_projection_is_made_on_the_nodes_it_reads(small):
     off[:20, 1], off[20:, 2] = 1e6, -1e6
     odd = scattered[:3].copy()
     odd[1, 1] = np.nan
-    for states in (profile, plan, scattered, seam, off, odd):
+    far = scattered[:5].copy()  # a block past the axis' end at once, however far (no cell-by-cell search)
+    far[:, 1] = 1e12
+    for states in (profile, plan, scattered, seam, off, odd, far):
         points = env.grid_state(states)[:, [0, 1, 2, 5]]
         points[:, 0] = np.interp(states[:, 0], levels_ft, grid.coordinate_vectors[0])
         expected = -np.asarray(whole.value(points), dtype=np.float64)
         got = slow_slices.slow_margins(env, states)
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9, equal_nan=True)
-    assert np.isnan(slow_slices.slow_margins(env, off)).all()
+    assert np.isnan(slow_slices.slow_margins(env, off)).all() and np.isnan(slow_slices.slow_margins(env, far)).all()
 
 
 def _with_values(env, values):
