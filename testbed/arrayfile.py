@@ -73,7 +73,8 @@ def _mapped_member(f, mapped, info):
     signature, name_length, extra_length = _LOCAL_HEADER.unpack(f.read(_LOCAL_HEADER.size))
     if signature != b"PK\x03\x04":
         raise ValueError(f"member {info.filename}: bad local header")
-    f.seek(info.header_offset + _LOCAL_HEADER.size + name_length + extra_length)
+    member_start = info.header_offset + _LOCAL_HEADER.size + name_length + extra_length  # the .npy's first byte
+    f.seek(member_start)
     version = np.lib.format.read_magic(f)
     if version not in ((1, 0), (2, 0)):
         return None
@@ -85,7 +86,6 @@ def _mapped_member(f, mapped, info):
     if fortran or start % ALIGN or dtype.itemsize == 0:
         return None
     count = int(np.prod(shape, dtype=np.int64))
-    if start + count * dtype.itemsize > info.header_offset + _LOCAL_HEADER.size + name_length + extra_length \
-            + info.file_size:
+    if start + count * dtype.itemsize > member_start + info.file_size:
         raise ValueError(f"member {info.filename}: its data is shorter than its header says")
     return np.frombuffer(mapped, dtype=dtype, count=count, offset=start).reshape(shape)

@@ -106,12 +106,10 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     wind = wind_bound(wind_altitude_ft, wind_bounds, max(h - 0.5 * drop, 0.0))
     best, air = 1e300, band_air(pm, h, drop)
     tie = PLAN_TIE if bank_now == bank_now else 0.0
-    cand = _candidates(gammas.shape[0])
-    n_t = t_levels_ft.shape[0]
+    n_c, n_t = gammas.shape[0], t_levels_ft.shape[0]
+    cand, first, best_c = _candidates(n_c), _first(out, n_c), -1
     # the band above the terminal top arrives with its held gamma: read there at that gamma
     junction = n_t > 1 and abs(levels_ft[k] - t_levels_ft[n_t - 1]) < 1e-6
-    n_c = gammas.shape[0]
-    first, best_c = _first(out, n_c), -1
     for step in range(n_c):
         c = (first + step) % n_c
         good, ve, dp, tt = band_flight(pm, air, h, drop, v0, gammas[c], mus[c], limits[0], limits[1], limits[2],
@@ -244,9 +242,8 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
     best, air = 1e300, terminal_air(pm, h, drop)
     s0, c0 = math.sin(psi0), math.cos(psi0)
     tie = PLAN_TIE if bank_now == bank_now else 0.0
-    cand = _candidates(gammas.shape[0])
     n_c = gammas.shape[0]
-    first, best_c = _first(out, n_c), -1
+    cand, first, best_c = _candidates(n_c), _first(out, n_c), -1
     for step in range(n_c):
         c = (first + step) % n_c
         good, ve, ge, dp, tt, track = terminal_step(pm, air, h, drop, v0, gamma0, gammas[c], mus[c], limits[0],

@@ -433,8 +433,9 @@ class SafetyController:
         # their own, each plan buffer the warm start of its own kind of state (energy_read.read)
         self._held = self._present = None
         if source != "6d" and self.policy._speed_axis:
-            self._held = (envelope._fast_sign, envelope._energy_args, np.empty(6), np.zeros(5))
-            self._present = (envelope._fast_sign, envelope._energy_args, np.empty(6), np.zeros(5))
+            def reading():  # margin_one's arguments after the state, with buffers of its own
+                return envelope._fast_sign, envelope._energy_args, np.empty(6), np.zeros(5)
+            self._held, self._present = reading(), reading()
         self.interventions = []
         self.intervening = False
         self._state = np.empty(6)
