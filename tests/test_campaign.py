@@ -491,9 +491,14 @@ def test_a_run_that_loses_its_dask_worker_twice_is_an_error_row(setup, cache, mo
     out = root / "dask-killed"
     monkeypatch.setenv(TEST_KILL_ENV, "5:always")
     lines = []
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+    # A LocalCluster closes for good the nanny of a worker that is not back
+    # lost-worker-timeout (15 s) after it was lost; this test's workers die over and over,
+    # so a slow restart (a loaded clean-clone CI run) caught between deaths left the
+    # cluster with none. A real cluster's workers are restarted by their own manager.
+    with dask.config.set({"distributed.deploy.lost-worker-timeout": "1h"}), \
+            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         result = run_campaign(path, out, scheduler=cluster.scheduler_address, report=False, progress=lines.append)
-    assert (result.stored, result.interrupted) == (RUNS, False), (result, lines)
+    assert (result.stored, result.interrupted) == (RUNS, False), (result.cluster_lost, lines[-3:])
     tries = dask.config.get("distributed.scheduler.allowed-failures") + 1  # Dask's own, per submission
     assert len(set(_kills(out, 5))) == 2 * tries
     assert "run 5: its Dask worker was lost (KilledWorker); submitted again" in lines
