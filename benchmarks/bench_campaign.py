@@ -11,7 +11,8 @@ loading in each campaign). Each timed campaign runs in a fresh interpreter, as
 into a fresh folder, and its time runs from the start of flying to the last row: it
 includes starting the worker processes (or, with 1 worker, warming up this process),
 opening the rerun recording and writing the store, the MCAP logs and the recording, but
-not the report. Also reported: the time to the first row (start-up), the campaign
+not the report. Also reported: the whole campaign command's time (the fresh interpreter's
+start, imports and envelope loading included; command_s), the time to the first row (start-up), the campaign
 process's own CPU time over the wall time (with 2 workers it shares the 2 cores with
 them: storing rows, the progress bar, the rerun recording), and the machine's
 own two-process speedup, measured between the campaigns of each repeat: a fixed
@@ -57,11 +58,13 @@ def scenario_copy(path, runs, folder):
 def _one(path, workers, folder):
     """One campaign in a fresh interpreter (`_fly`): its figures."""
     out = Path(folder) / f"w{workers}-{time.monotonic_ns()}"
+    began = time.perf_counter()
     proc = subprocess.run([sys.executable, __file__, "--fly", str(path), str(out), str(workers)],
                           capture_output=True, text=True)
+    command_s = time.perf_counter() - began
     if proc.returncode:
         raise SystemExit(f"the campaign with {workers} worker(s) failed:\n{proc.stderr}")
-    return json.loads(proc.stdout.splitlines()[-1])
+    return {**json.loads(proc.stdout.splitlines()[-1]), "command_s": command_s}
 
 
 BASELINE_LOOP = 15_000_000  # iterations of the baseline's loop: about 1 s on this machine
@@ -136,6 +139,8 @@ def main():
                 "runs_per_s": [round(t["runs_per_s"], 4) for t in trials],
                 "runs_per_s_median": statistics.median(t["runs_per_s"] for t in trials),
                 "first_row_s_median": statistics.median(t["first_row_s"] for t in trials),
+                # the whole campaign process: start-up, imports, envelope loading, flying
+                "command_s_median": statistics.median(t["command_s"] for t in trials),
                 "jsbsim_fraction_of_worker_wall_median": statistics.median(t["jsbsim_of_worker_wall"] for t in trials),
                 "jsbsim_fraction_of_run_wall_median": statistics.median(t["jsbsim_of_run_wall"] for t in trials),
                 # the campaign process's own CPU (store, progress, rerun recording; with 1

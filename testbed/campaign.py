@@ -6,7 +6,8 @@ output folder checked before anything is written; the envelope is computed or lo
 once, here in the parent (cache `$GLIDEBACK_CACHE`, else ~/.cache/glideback), and linked
 (a hard link; a copy across file systems) as `OUT/envelope.npz`; then every run index
 missing from `OUT/results.sqlite` is flown: in this process (workers=1), in local worker
-processes (spawned, one numba and OpenMP thread each, the scenario loaded once per worker
+processes (forked from a forkserver that imported their modules while the parent loaded
+the envelope, else spawned; one numba and OpenMP thread each, the scenario loaded once per worker
 and the envelope mapped from OUT/envelope.npz, its pages shared), or on a Dask cluster
 (the scenario object and the envelope file's bytes are sent to the workers, which need
 only the installed package and the vehicle folder at the same path). The parent commits
@@ -48,6 +49,7 @@ variables DASK_DISTRIBUTED__COMM__TLS__...), and are checked before connecting.
 import contextlib
 import faulthandler
 import hashlib
+import importlib
 import math
 import os
 import shutil
@@ -139,6 +141,10 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: expected at least 1")
     security = dask_security(scheduler, scn) if scheduler is not None else None
+    if scheduler is None and (workers or os.cpu_count() or 1) > 1:
+        pool_context()  # the workers' forkserver imports their modules while the envelope loads
+    if scn.raw["logging"]["rerun"]:  # and so does the recording's (rerun: about 0.6 s), the hash sharing the GIL
+        threading.Thread(target=importlib.import_module, args=("testbed.rerunlog",), daemon=True).start()
 
     from testbed import envelope as envelope_mod
     from testbed.flyrun import setup
@@ -340,10 +346,41 @@ def _fly_serial(scn, env, env_path, out_dir, todo, finished):
         finished(*_fly_one(scn, env, env_path, out_dir, k, rerun))
 
 
+# what every local worker imports, once in the forkserver its processes are forked from
+# (worker_start first: one numba and OpenMP thread, set before numba is imported)
+WORKER_PRELOAD = ["testbed.worker_start", "testbed.flyrun", "scipy.linalg.cython_blas"]
+
+
+def pool_context():
+    """The local workers' start method: forked from a server process that has imported
+    their modules once (forkserver, started at the first call and kept for this process's
+    life), so that a worker does not import numba, JSBSim and the testbed again; spawned
+    where there is no forkserver, or where it would import another copy of the code."""
+    try:
+        context = get_context("forkserver")
+    except ValueError:
+        return get_context("spawn")
+    if not _forkserver_imports_this_code():
+        return get_context("spawn")
+    context.set_forkserver_preload(WORKER_PRELOAD)
+    from multiprocessing import forkserver
+    forkserver.ensure_running()
+    return context
+
+
+def _forkserver_imports_this_code():
+    """Python's forkserver imports its preloads with the working folder first on its path,
+    not this process's path (Python 3.11): it is used only where the testbed and reach
+    packages it finds there, if any, are the ones running here."""
+    root, cwd = Path(__file__).resolve().parent.parent, Path.cwd()
+    return all(not (cwd / package).is_dir() or (cwd / package).samefile(root / package)
+               for package in ("testbed", "reach"))
+
+
 _WORKER = {}
 
 
-def _init_worker(scn, env_path, out_dir, verified, tracks):
+def _init_worker(scn, env_path, out_dir, verified, test_kill, tracks):
     """Process-pool initializer: one thread for numba and OpenMP (set before numba is first
     imported in this process), Ctrl-C left to the parent, SIGTERM finalising the run in
     flight (_worker_sigterm), the envelope loaded once (mapped; its content hash checked
@@ -360,7 +397,7 @@ def _init_worker(scn, env_path, out_dir, verified, tracks):
     track = Path(tracks, str(os.getpid()))
     track.write_text("")  # a reused pid must not inherit a dead worker's run
     _WORKER.update(scn=scn, env=_worker_envelope(env_path, verified), env_path=env_path, out_dir=out_dir, track=track,
-                   flying=False, stop=0, grace_over=False)
+                   test_kill=test_kill, flying=False, stop=0, grace_over=False)
 
 
 def _worker_sigterm(signum, _frame):
@@ -416,7 +453,7 @@ def _worker_fly(k):
     try:
         w["flying"] = True
         w["track"].write_text(str(k))  # read by the parent only if this process dies
-        doomed = _test_kill_armed(k, w["out_dir"])
+        doomed = _test_kill_armed(k, w["out_dir"], w["test_kill"])
         result = _fly_one(w["scn"], w["env"], w["env_path"], w["out_dir"], k, w["scn"].raw["logging"]["rerun"])
     except Terminated:  # the log is finalised by now: die of the signal, as the pool expects
         _die(signal.SIGTERM)
@@ -428,8 +465,8 @@ def _worker_fly(k):
 
 
 class _Pool:
-    """Local worker processes flying `todo` (spawned, started at construction so that they
-    start up while the parent opens its logs). `fly(finished)` flies every run; a worker
+    """Local worker processes flying `todo` (pool_context's, started at construction so
+    that they start up while the parent opens its logs). `fly(finished)` flies every run; a worker
     that dies breaks the pool: the runs in flight are flown again in a new pool, each death
     counted against the run the dead worker was flying (from its track file), and a run at
     MAX_ATTEMPTS deaths is stored as an error row. `close()` stops: the workers of runs
@@ -437,7 +474,8 @@ class _Pool:
 
     def __init__(self, workers, scn, env, env_path, out_dir, todo, progress, verified=None):
         self.workers, self.scn, self.env, self.progress = min(workers, len(todo)), scn, env, progress
-        self.initargs = (scn, env_path, out_dir, verified)
+        # the test hook's setting read here: a forked worker has its forkserver's environment
+        self.initargs = (scn, env_path, out_dir, verified, os.environ.get(TEST_KILL_ENV))
         self.queue, self.deaths = list(reversed(todo)), {}
         self.pool, self.pending = None, {}
         self.tracks = tempfile.TemporaryDirectory(prefix="glideback-pool-")
@@ -448,7 +486,7 @@ class _Pool:
             raise
 
     def _start(self):
-        self.pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=get_context("spawn"),
+        self.pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=pool_context(),
                                         initializer=_init_worker, initargs=(*self.initargs, self.tracks.name))
         self._fill()
 
@@ -603,12 +641,11 @@ def _lost_row(scn, env, k, story):
     return row
 
 
-def _test_kill_armed(k, out_dir):
-    """Test hook, inert unless $GLIDEBACK_TEST_KILL_RUN is set in the workers' environment:
-    "K" kills (SIGKILL) the worker flying run K on its first attempt, "K:always" on every
+def _test_kill_armed(k, out_dir, spec):
+    """Test hook, inert unless `spec` ($GLIDEBACK_TEST_KILL_RUN in the campaign's or the
+    Dask worker's environment) is set: "K" kills (SIGKILL) the worker flying run K on its first attempt, "K:always" on every
     attempt; each kill appends the worker's pid to OUT/.test-kills-K (so a retry knows it
     is one). -> True when this attempt dies: 10 ms into the flight, or at its end."""
-    spec = os.environ.get(TEST_KILL_ENV)
     if not spec:
         return False
     run, _, mode = spec.partition(":")
@@ -656,7 +693,7 @@ def _dask_fly_locked(scn, env_bytes, env_sha, out_dir, k):
         cached = _DASK_ENVELOPES[env_sha] = (envelope_mod.load(env_path), env_path)
     env, env_path = cached
     Path(out_dir, RUNS_DIR).mkdir(parents=True, exist_ok=True)
-    doomed = _test_kill_armed(k, out_dir)
+    doomed = _test_kill_armed(k, out_dir, os.environ.get(TEST_KILL_ENV))
     # a task cancelled on the cluster may still be flying run k while its resubmission
     # does (Dask cannot stop a running task): each attempt writes its own log until done
     result = _fly_one(scn, env, env_path, out_dir, k, scn.raw["logging"]["rerun"], uuid.uuid4().hex[:12])

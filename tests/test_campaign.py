@@ -146,6 +146,39 @@ def test_two_processes_and_dask_give_the_serial_rows(setup, cache, monkeypatch):
     assert len(list((root / "dask" / "runs").glob("run-*.mcap"))) == RUNS
 
 
+def _worker_start_state():
+    """In a pool worker: whether the flight's modules were there before its first task,
+    and numba's thread count."""
+    preloaded = "testbed.flyrun" in sys.modules
+    import numba
+    return preloaded, numba.config.NUMBA_NUM_THREADS
+
+
+def test_pool_workers_are_forked_with_their_modules_and_one_numba_thread(monkeypatch):
+    """The local workers come from a forkserver that imported the flight's modules once
+    (campaign.WORKER_PRELOAD), with one numba thread set before numba was imported there."""
+    from concurrent.futures import ProcessPoolExecutor
+    monkeypatch.chdir(Path(campaign.__file__).resolve().parent.parent)
+    context = campaign.pool_context()
+    assert context.get_start_method() == "forkserver"
+    with ProcessPoolExecutor(1, mp_context=context) as pool:
+        assert pool.submit(_worker_start_state).result() == (True, 1)
+
+
+def test_no_forkserver_where_it_would_import_another_copy_of_the_code(tmp_path, monkeypatch):
+    """Python's forkserver imports from the working folder first: a folder holding another
+    testbed or reach package gets spawned workers, which import what this process runs."""
+    monkeypatch.chdir(tmp_path)
+    assert campaign._forkserver_imports_this_code()
+    for package in ("testbed", "reach"):
+        (tmp_path / package).mkdir()
+        assert not campaign._forkserver_imports_this_code()
+        assert campaign.pool_context().get_start_method() == "spawn"
+        (tmp_path / package).rmdir()
+    monkeypatch.chdir(Path(campaign.__file__).resolve().parent.parent)
+    assert campaign._forkserver_imports_this_code()
+
+
 def test_a_dask_worker_with_several_threads_flies_one_run_at_a_time(setup, cache, monkeypatch):
     """A Dask worker started with several threads (dask-jobqueue's default) would fly runs
     at once on them, and a process's runs share the controller's scratch buffers and
@@ -338,7 +371,7 @@ def test_the_campaign_links_its_envelope_and_workers_trust_only_that_file(setup,
 
 def _fly_in_a_worker(scn, env_path, out, tracks, k):
     """What a pool worker does with run k (a spawned process's target)."""
-    campaign._init_worker(scn, env_path, out, None, tracks)
+    campaign._init_worker(scn, env_path, out, None, None, tracks)
     campaign._worker_fly(k)
 
 
@@ -370,7 +403,7 @@ def test_a_worker_stopped_by_sigterm_in_a_run_finalises_its_log(setup, cache, tm
 def _send_in_a_worker(scn, env_path, out, tracks, pipe):
     """A pool worker blocked sending 1 MB into a pipe nobody reads (a spawned target), as
     one sending its result to a pool that has stopped reading."""
-    campaign._init_worker(scn, env_path, out, None, tracks)
+    campaign._init_worker(scn, env_path, out, None, None, tracks)
     pipe.send_bytes(b"x" * 2**20)
 
 
@@ -623,7 +656,7 @@ def test_a_worker_whose_run_raised_is_not_left_flying(tmp_path, monkeypatch):
     monkeypatch.setattr(campaign, "_fly_one", raising)
     scn = types.SimpleNamespace(raw={"logging": {"rerun": False}})
     monkeypatch.setattr(campaign, "_WORKER", dict(scn=scn, env=None, env_path=None, out_dir=tmp_path,
-                                                  track=tmp_path / "track", flying=False, stop=0))
+                                                  track=tmp_path / "track", test_kill=None, flying=False, stop=0))
     with pytest.raises(InputError):
         campaign._worker_fly(3)
     assert campaign._WORKER["flying"] is False
