@@ -531,7 +531,7 @@ def test_a_run_that_loses_its_dask_worker_twice_is_an_error_row(setup, cache, mo
     with dask.config.set({"distributed.deploy.lost-worker-timeout": "1h"}), \
             LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         result = run_campaign(path, out, scheduler=cluster.scheduler_address, report=False, progress=lines.append)
-    assert (result.stored, result.interrupted) == (RUNS, False), (result.cluster_lost, lines[-3:])
+    assert (result.stored, result.interrupted) == (RUNS, False), (result.stop_signal, result.cluster_lost, lines[-3:])
     tries = dask.config.get("distributed.scheduler.allowed-failures") + 1  # Dask's own, per submission
     assert len(set(_kills(out, 5))) == 2 * tries
     assert "run 5: its Dask worker was lost (KilledWorker); submitted again" in lines
