@@ -51,6 +51,7 @@ import faulthandler
 import hashlib
 import importlib
 import math
+import multiprocessing
 import os
 import shutil
 import signal
@@ -389,6 +390,11 @@ def _init_worker(scn, env_path, out_dir, verified, test_kill, tracks):
     prints the worker's Python stack on the campaign's stderr (faulthandler): the pool
     reports only the signal."""
     faulthandler.enable()
+    # numba's threading layer takes a multiprocessing lock in a process whose start method
+    # forks (a forked worker's is its pool's), which a worker stopped by SIGTERM leaves to
+    # the resource tracker, and it warns of a leak as the campaign exits: a worker starts
+    # no process of its own, so its method is spawn
+    multiprocessing.set_start_method("spawn", force=True)
     os.environ["NUMBA_NUM_THREADS"] = "1"
     os.environ["OMP_NUM_THREADS"] = "1"
     signal.signal(signal.SIGINT, signal.SIG_IGN)

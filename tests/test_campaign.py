@@ -165,6 +165,29 @@ def test_pool_workers_are_forked_with_their_modules_and_one_numba_thread(monkeyp
         assert pool.submit(_worker_start_state).result() == (True, 1)
 
 
+def _numba_process_lock():
+    """In a pool worker: numba's threading layer started, the kind of lock it took."""
+    import numba
+    from numba.np.ufunc import parallel
+    numba.get_num_threads()
+    return type(parallel._backend_init_process_lock).__name__
+
+
+def test_a_forked_worker_leaves_no_semaphore_to_the_resource_tracker(setup, tmp_path, monkeypatch):
+    """numba takes a multiprocessing lock (a named semaphore) in a process whose start
+    method forks; a worker stopped by SIGTERM would leave it to the resource tracker, which
+    warns of a leak at the campaign's exit (seen on Ctrl-C). The worker's method is spawn,
+    so numba takes none."""
+    from concurrent.futures import ProcessPoolExecutor
+    monkeypatch.chdir(Path(campaign.__file__).resolve().parent.parent)
+    path, root, _, _ = setup
+    (tmp_path / "runs").mkdir()
+    initargs = (scenario.load(path), root / "serial" / "envelope.npz", tmp_path, None, None, str(tmp_path))
+    with ProcessPoolExecutor(1, mp_context=campaign.pool_context(), initializer=campaign._init_worker,
+                             initargs=initargs) as pool:
+        assert pool.submit(_numba_process_lock).result() == "_nop"
+
+
 def test_no_forkserver_where_it_would_import_another_copy_of_the_code(tmp_path, monkeypatch):
     """Python's forkserver imports from the working folder first: a folder holding another
     testbed or reach package gets spawned workers, which import what this process runs."""
@@ -249,6 +272,7 @@ def _check_interrupted(out, rows, proc, status, name):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == status, err
     assert f"interrupted by {name}" in err and "--resume" in err and "Traceback" not in err, err
+    assert "leaked" not in err, err  # e.g. a worker's semaphore left to the resource tracker
     kept = _flight_rows(out)
     assert 2 <= len(kept) < RUNS
     assert kept == [rows[r["run_index"]] for r in kept]
