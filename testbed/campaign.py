@@ -50,6 +50,8 @@ import contextlib
 import faulthandler
 import hashlib
 import importlib
+import importlib.machinery
+import importlib.util
 import math
 import multiprocessing
 import os
@@ -355,8 +357,9 @@ WORKER_PRELOAD = ["testbed.worker_start", "testbed.flyrun", "scipy.linalg.cython
 def pool_context():
     """The local workers' start method: forked from a server process that has imported
     their modules once (forkserver, started at the first call and kept for this process's
-    life), so that a worker does not import numba, JSBSim and the testbed again; spawned
-    where there is no forkserver, or where it would import another copy of the code."""
+    life, with this process's environment of that moment), so that a worker does not
+    import numba, JSBSim and the testbed again; spawned where there is no forkserver, or
+    where it would import another copy of the code."""
     try:
         context = get_context("forkserver")
     except ValueError:
@@ -364,32 +367,63 @@ def pool_context():
     if not _forkserver_imports_this_code():
         return get_context("spawn")
     context.set_forkserver_preload(WORKER_PRELOAD)
-    from multiprocessing import forkserver
-    forkserver.ensure_running()
+    _start_forkserver()
     return context
+
+
+def _start_forkserver():
+    """Start the forkserver deaf to SIGINT and SIGTERM, which it keeps from its start: a
+    Ctrl-C or a service manager's SIGTERM to the process group must not end it while the
+    workers it forked finalise their logs (their exit codes come through it, and the pool
+    would read 255 for workers still running). It leaves when this process does; each
+    worker's initializer sets its own handlers. Outside the main thread (where handlers
+    cannot be set) it starts as it is."""
+    from multiprocessing import forkserver
+    if threading.current_thread() is not threading.main_thread():
+        forkserver.ensure_running()
+        return
+    previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        forkserver.ensure_running()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+
+
+def _code_origins():
+    """The files this process's testbed and reach packages come from."""
+    return tuple(str(Path(importlib.util.find_spec(name).origin).resolve()) for name in ("testbed", "reach"))
 
 
 def _forkserver_imports_this_code():
     """Python's forkserver imports its preloads with the working folder first on its path,
-    not this process's path (Python 3.11): it is used only where the testbed and reach
-    packages it finds there, if any, are the ones running here."""
-    root, cwd = Path(__file__).resolve().parent.parent, Path.cwd()
-    return all(not (cwd / package).is_dir() or (cwd / package).samefile(root / package)
-               for package in ("testbed", "reach"))
+    not this process's path (Python 3.11): it is used only where any testbed or reach that
+    the working folder holds (a package or a module) is the one running here. The workers
+    check what they imported too (_init_worker)."""
+    cwd = str(Path.cwd())
+    for name, ours in zip(("testbed", "reach"), _code_origins()):
+        spec = importlib.machinery.PathFinder.find_spec(name, [cwd])
+        if spec is not None and (spec.origin is None or str(Path(spec.origin).resolve()) != ours):
+            return False
+    return True
 
 
 _WORKER = {}
 
 
-def _init_worker(scn, env_path, out_dir, verified, test_kill, tracks):
+def _init_worker(scn, env_path, out_dir, verified, test_kill, code, tracks):
     """Process-pool initializer: one thread for numba and OpenMP (set before numba is first
     imported in this process), Ctrl-C left to the parent, SIGTERM finalising the run in
     flight (_worker_sigterm), the envelope loaded once (mapped; its content hash checked
     unless the file is still the one the parent verified, `verified` its _identity), and
     this worker's track file (the run it flies) cleared. A crash (SIGSEGV and the like)
     prints the worker's Python stack on the campaign's stderr (faulthandler): the pool
-    reports only the signal."""
+    reports only the signal. A worker whose testbed or reach is not the campaign's
+    (`code`, its _code_origins) refuses to start."""
     faulthandler.enable()
+    if _code_origins() != tuple(code):
+        raise RuntimeError(f"this worker imported {_code_origins()}, the campaign runs {tuple(code)}: run the "
+                           "campaign from another working folder, or with --workers 1")
     # numba's threading layer takes a multiprocessing lock in a process whose start method
     # forks (a forked worker's is its pool's), which a worker stopped by SIGTERM leaves to
     # the resource tracker, and it warns of a leak as the campaign exits: a worker starts
@@ -481,7 +515,7 @@ class _Pool:
     def __init__(self, workers, scn, env, env_path, out_dir, todo, progress, verified=None):
         self.workers, self.scn, self.env, self.progress = min(workers, len(todo)), scn, env, progress
         # the test hook's setting read here: a forked worker has its forkserver's environment
-        self.initargs = (scn, env_path, out_dir, verified, os.environ.get(TEST_KILL_ENV))
+        self.initargs = (scn, env_path, out_dir, verified, os.environ.get(TEST_KILL_ENV), _code_origins())
         self.queue, self.deaths = list(reversed(todo)), {}
         self.pool, self.pending = None, {}
         self.tracks = tempfile.TemporaryDirectory(prefix="glideback-pool-")

@@ -146,23 +146,47 @@ def test_two_processes_and_dask_give_the_serial_rows(setup, cache, monkeypatch):
     assert len(list((root / "dask" / "runs").glob("run-*.mcap"))) == RUNS
 
 
-def _worker_start_state():
-    """In a pool worker: whether the flight's modules were there before its first task,
-    and numba's thread count."""
-    preloaded = "testbed.flyrun" in sys.modules
-    import numba
-    return preloaded, numba.config.NUMBA_NUM_THREADS
-
-
 def test_pool_workers_are_forked_with_their_modules_and_one_numba_thread(monkeypatch):
     """The local workers come from a forkserver that imported the flight's modules once
-    (campaign.WORKER_PRELOAD), with one numba thread set before numba was imported there."""
+    (campaign.WORKER_PRELOAD), with one numba thread set before numba was imported there.
+    The probes are stdlib calls, so that unpickling them imports nothing of the project."""
     from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import forkserver
     monkeypatch.chdir(Path(campaign.__file__).resolve().parent.parent)
     context = campaign.pool_context()
     assert context.get_start_method() == "forkserver"
     with ProcessPoolExecutor(1, mp_context=context) as pool:
-        assert pool.submit(_worker_start_state).result() == (True, 1)
+        assert pool.submit(os.getppid).result() == forkserver._forkserver._forkserver_pid
+        assert pool.submit(eval, "'testbed.flyrun' in __import__('sys').modules").result()
+        assert pool.submit(eval, "__import__('numba').config.NUMBA_NUM_THREADS").result() == 1
+
+
+def test_the_forkserver_outlives_sigint_and_sigterm(monkeypatch):
+    """The forkserver ignores SIGINT and SIGTERM (a signal to the campaign's process group
+    must not end it while its workers finalise their logs); this process's handlers are
+    as they were."""
+    from multiprocessing import forkserver
+    monkeypatch.chdir(Path(campaign.__file__).resolve().parent.parent)
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    campaign.pool_context()
+    assert {sig: signal.getsignal(sig) for sig in before} == before
+    pid = forkserver._forkserver._forkserver_pid
+    ignored = int(Path(f"/proc/{pid}/status").read_text().split("SigIgn:")[1].split()[0], 16)
+    assert ignored >> (signal.SIGINT - 1) & 1 and ignored >> (signal.SIGTERM - 1) & 1
+
+
+def test_a_worker_with_another_copy_of_the_code_refuses_to_start(setup, tmp_path):
+    """A worker whose testbed or reach is not the campaign's stops at its initializer,
+    instead of flying other code than the campaign records."""
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+    path, root, _, _ = setup
+    other = ("/elsewhere/testbed/__init__.py", campaign._code_origins()[1])
+    initargs = (scenario.load(path), root / "serial" / "envelope.npz", tmp_path, None, None, other, str(tmp_path))
+    with ProcessPoolExecutor(1, mp_context=get_context("spawn"), initializer=campaign._init_worker,
+                             initargs=initargs) as pool:
+        with pytest.raises(BrokenProcessPool):
+            pool.submit(os.getpid).result()
 
 
 def _numba_process_lock():
@@ -182,7 +206,8 @@ def test_a_forked_worker_leaves_no_semaphore_to_the_resource_tracker(setup, tmp_
     monkeypatch.chdir(Path(campaign.__file__).resolve().parent.parent)
     path, root, _, _ = setup
     (tmp_path / "runs").mkdir()
-    initargs = (scenario.load(path), root / "serial" / "envelope.npz", tmp_path, None, None, str(tmp_path))
+    initargs = (scenario.load(path), root / "serial" / "envelope.npz", tmp_path, None, None, campaign._code_origins(),
+                str(tmp_path))
     with ProcessPoolExecutor(1, mp_context=campaign.pool_context(), initializer=campaign._init_worker,
                              initargs=initargs) as pool:
         assert pool.submit(_numba_process_lock).result() == "_nop"
@@ -190,7 +215,8 @@ def test_a_forked_worker_leaves_no_semaphore_to_the_resource_tracker(setup, tmp_
 
 def test_no_forkserver_where_it_would_import_another_copy_of_the_code(tmp_path, monkeypatch):
     """Python's forkserver imports from the working folder first: a folder holding another
-    testbed or reach package gets spawned workers, which import what this process runs."""
+    testbed or reach (a package or a module) gets spawned workers, which import what this
+    process runs."""
     monkeypatch.chdir(tmp_path)
     assert campaign._forkserver_imports_this_code()
     for package in ("testbed", "reach"):
@@ -198,6 +224,9 @@ def test_no_forkserver_where_it_would_import_another_copy_of_the_code(tmp_path, 
         assert not campaign._forkserver_imports_this_code()
         assert campaign.pool_context().get_start_method() == "spawn"
         (tmp_path / package).rmdir()
+        (tmp_path / f"{package}.py").write_text("")  # a module of that name, too
+        assert not campaign._forkserver_imports_this_code()
+        (tmp_path / f"{package}.py").unlink()
     monkeypatch.chdir(Path(campaign.__file__).resolve().parent.parent)
     assert campaign._forkserver_imports_this_code()
 
@@ -395,7 +424,7 @@ def test_the_campaign_links_its_envelope_and_workers_trust_only_that_file(setup,
 
 def _fly_in_a_worker(scn, env_path, out, tracks, k):
     """What a pool worker does with run k (a spawned process's target)."""
-    campaign._init_worker(scn, env_path, out, None, None, tracks)
+    campaign._init_worker(scn, env_path, out, None, None, campaign._code_origins(), tracks)
     campaign._worker_fly(k)
 
 
@@ -427,7 +456,7 @@ def test_a_worker_stopped_by_sigterm_in_a_run_finalises_its_log(setup, cache, tm
 def _send_in_a_worker(scn, env_path, out, tracks, pipe):
     """A pool worker blocked sending 1 MB into a pipe nobody reads (a spawned target), as
     one sending its result to a pool that has stopped reading."""
-    campaign._init_worker(scn, env_path, out, None, None, tracks)
+    campaign._init_worker(scn, env_path, out, None, None, campaign._code_origins(), tracks)
     pipe.send_bytes(b"x" * 2**20)
 
 
