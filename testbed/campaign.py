@@ -357,9 +357,9 @@ WORKER_PRELOAD = ["testbed.worker_start", "testbed.flyrun", "scipy.linalg.cython
 def pool_context():
     """The local workers' start method: forked from a server process that has imported
     their modules once (forkserver, started at the first call and kept for this process's
-    life, with this process's environment of that moment), so that a worker does not
-    import numba, JSBSim and the testbed again; spawned where there is no forkserver, or
-    where it would import another copy of the code."""
+    life, with this process's environment of that moment), so that no worker imports
+    numba, JSBSim and the testbed again; spawned where there is no forkserver, or where
+    it would import another copy of the code."""
     try:
         context = get_context("forkserver")
     except ValueError:
