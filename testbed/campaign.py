@@ -144,7 +144,8 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: expected at least 1")
     security = dask_security(scheduler, scn) if scheduler is not None else None
-    if scheduler is None and (workers or os.cpu_count() or 1) > 1:
+    local_workers = workers or os.cpu_count() or 1  # without a scheduler
+    if scheduler is None and local_workers > 1:
         pool_context()  # the workers' forkserver imports their modules while the envelope loads
     if scn.raw["logging"]["rerun"]:  # and so does the recording's (rerun: about 0.6 s), the hash sharing the GIL
         threading.Thread(target=importlib.import_module, args=("testbed.rerunlog",), daemon=True).start()
@@ -197,12 +198,12 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
         landed = sum(1 for r in store.rows() if r["landed"])
         progress(f"campaign {scn.name!r}: {total} runs, {len(done)} stored, flying {len(todo)} into {out_dir}")
         bar = _Progress(total, len(done), landed, progress)
-        local = scheduler is None and (workers or os.cpu_count() or 1) > 1 and len(todo) > 1
+        local = scheduler is None and local_workers > 1 and len(todo) > 1
         pool, rerun_log, stop_signal, lost = None, None, 0, ""
         try:
             try:
                 if local:  # the workers start up while this process opens the rerun recording
-                    pool = _Pool(workers or os.cpu_count(), scn, env, env_path, out_dir, todo, progress,
+                    pool = _Pool(local_workers, scn, env, env_path, out_dir, todo, progress,
                                  verified)
                 if scn.raw["logging"]["rerun"] and todo:
                     rerun_log = _Recording(out_dir, scn, env)
@@ -421,16 +422,17 @@ def _init_worker(scn, env_path, out_dir, verified, test_kill, code, tracks):
     reports only the signal. A worker whose testbed or reach is not the campaign's
     (`code`, its _code_origins) refuses to start."""
     faulthandler.enable()
-    if _code_origins() != tuple(code):
-        raise RuntimeError(f"this worker imported {_code_origins()}, the campaign runs {tuple(code)}: run the "
+    here = _code_origins()
+    if here != tuple(code):
+        raise RuntimeError(f"this worker imported {here}, the campaign runs {tuple(code)}: run the "
                            "campaign from another working folder, or with --workers 1")
     # numba's threading layer takes a multiprocessing lock in a process whose start method
     # forks (a forked worker's is its pool's), which a worker stopped by SIGTERM leaves to
     # the resource tracker, and it warns of a leak as the campaign exits: a worker starts
     # no process of its own, so its method is spawn
     multiprocessing.set_start_method("spawn", force=True)
-    os.environ["NUMBA_NUM_THREADS"] = "1"
-    os.environ["OMP_NUM_THREADS"] = "1"
+    from testbed import worker_start
+    worker_start.one_thread_each()  # a spawned worker's (a forked one has its server's)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _worker_sigterm)
     sys.unraisablehook = _worker_unraisable

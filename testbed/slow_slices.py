@@ -67,7 +67,7 @@ def _covering_block(grid, points):
         slices.append(slice(i0, i1 + 1))
         shape.append(i1 - i0 + 1)
         periodic.append(grid.periodic[k] and whole)
-        lo.append(grid.lo[k] + i0 * grid.spacing[k] if i0 > 0 else grid.lo[k])
+        lo.append(grid.lo[k] + i0 * grid.spacing[k])
         hi.append(grid.hi[k] if whole or (i1 == n - 1 and not grid.periodic[k]) else grid.lo[k] + i1 * grid.spacing[k])
     sub = reach.Grid(lo, hi, tuple(shape), periodic=tuple(k for k, p in enumerate(periodic) if p))
     return tuple(slices), sub
