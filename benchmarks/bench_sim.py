@@ -150,10 +150,9 @@ def controller_case(args):
     Envelope.margin(state) and the worst-wind query, each timed call by call over
     --decisions random states inside the flight domain (on the grids) of the scenario's
     envelope (from the cache, $GLIDEBACK_CACHE), after a warm-up; medians in microseconds.
-    On an energy-aware envelope with a look-ahead, also the look-ahead alone (a random
-    nominal command held look_ahead_s from each state, then "margin above the threshold?")
-    in its one compiled call and in its baseline, the RK4 steps and the reading called one
-    by one from Python, with whether their answers agree."""
+    On an energy-aware envelope, also its baseline in the same run: the decision and one
+    reading (the present margin) with every descent flown instead of read from the
+    envelope's descent table."""
     from testbed import envelope, scenario
     from testbed.envelope import cache_dir
     from testbed.safety import SafetyController
@@ -189,21 +188,21 @@ def controller_case(args):
               "decision_us": round(decide_us, 2), "margin_query_us": round(margin_us, 2),
               "worst_wind_us": round(wind_us, 2), "lead_s": controller.lead_s, "decision_target_us": 20.0,
               "numba_threads": nb.get_num_threads(), "statistic": "median"}
-    if controller._held is not None and controller.look_ahead_s > 0.0:
-        # the nominal look-ahead (a random command held look_ahead_s from each state) in one
-        # compiled call, against its baseline, the RK4 steps and the reading called one by
-        # one from Python (what the controller does for the other envelopes): same answers
-        commands = np.random.default_rng(1).uniform([0.0, -1.0], [0.35, 1.0], (len(states) + 1, 2))  # + the warm-up
-        plain = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], c["lead_s"],
-                                 c["look_ahead_s"])
-        plain._held = None
-        answers = {}
-        for name, ctrl in (("look_ahead_us", controller), ("look_ahead_python_loop_us", plain)):
-            it = iter(commands)
-            answers[name] = []
-            result[name] = round(per_call_us(lambda s, ctrl=ctrl, it=it, out=answers[name]: out.append(
-                ctrl._nominal_clear(s, *next(it), (5.0, -3.0), c["margin"]))), 2)
-        result["look_ahead_same_answers"] = answers["look_ahead_us"] == answers["look_ahead_python_loop_us"]
+    if controller._present is not None:
+        # energy-aware: the same decisions and readings with every descent flown (the
+        # readings before the descent table, testbed.descent_table), in this run
+        from testbed.energy_read import margin_one
+
+        flown = envelope.energy_read_args(env, tabled=False)
+        baseline = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], c["lead_s"],
+                                    c["look_ahead_s"])
+        baseline.policy._energy = flown
+        result["decision_flown_descents_us"] = round(per_call_us(
+            lambda s: baseline.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0))), 2)
+        work, plan = np.empty(6), np.zeros(5)
+        for name, energy in (("reading_us", env._energy_args), ("reading_flown_descents_us", flown)):
+            result[name] = round(per_call_us(lambda s, e=energy: margin_one(s, env._fast_sign, e, work, plan,
+                                                                            -math.inf)), 2)
     return result
 
 

@@ -8,7 +8,9 @@ import math
 import numba as nb
 import numpy as np
 
-from testbed.energy_slow import FINAL_MIN_GAMMA_RAD, OUTSIDE, _arc, _fast_inside, band_air, band_flight, quad, worst_corner
+from testbed.descent_table import CAN, FLY, cell, descent
+from testbed.energy_slow import (FINAL_MIN_GAMMA_RAD, OUTSIDE, SUBSTEPS, _arc, _fast_inside, band_admits, band_air, descend,
+                                 quad, sink_within, worst_corner)
 from testbed.energy_terminal import arc_end, on_gamma_axis, quad5, speed_gamma_cell, worst_corner5
 from testbed.energy_terminal import band_air as terminal_air
 from testbed.energy_terminal import band_step as terminal_step
@@ -46,9 +48,13 @@ PLAN_TIE_STEEPEST_RAD = FINAL_MIN_GAMMA_RAD
 
 @nb.njit(cache=True)
 def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits, wind_altitude_ft, wind_bounds,
-         constraint_box, t_values, t_levels_ft, t_axes, out, bank_now=math.nan, stop_below=-math.inf):
+         constraint_box, t_values, t_levels_ft, t_axes, d_good, d_flight, d_axes, out, bank_now=math.nan,
+         stop_below=-math.inf):
     """The slow value at state (h, x, y, V, gamma, psi): the march's own step from the
-    highest stored level below h (exact between levels). values (n_h, nx, ny, npsi, nV);
+    highest stored level below h, each pseudo-control's descent down to that level
+    interpolated from the envelope's descent table (d_good, d_flight, d_axes:
+    testbed.descent_table; exact at its nodes, flown where they disagree on whether it can
+    fly; an empty table flies every descent: the march's step exactly). values (n_h, nx, ny, npsi, nV);
     limits = [alpha_lo, alpha_hi, V_min, V_max, max_sink, wings level below (ft)];
     constraint_box = [x_min, x_max, |y| max, x tolerance, y tolerance] (ft). At or below the terminal top (t_levels_ft[-1],
     when t_levels_ft has levels) the reading is the terminal march's step instead
@@ -104,7 +110,8 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     drop = h - levels_ft[k]
     w = np.empty(6)
     wind = wind_bound(wind_altitude_ft, wind_bounds, max(h - 0.5 * drop, 0.0))
-    best, air = 1e300, band_air(pm, h, drop)
+    best, air, have_air = 1e300, np.empty((2 * SUBSTEPS, 3)), False
+    dj, dt, dl, du = cell(d_axes, d_good.shape[0], levels_ft, k, drop, v0)  # the descent table's cell
     tie = PLAN_TIE if bank_now == bank_now else 0.0
     n_c, n_t = gammas.shape[0], t_levels_ft.shape[0]
     cand, first, best_c = _candidates(n_c), _first(out, n_c), -1
@@ -112,9 +119,16 @@ def read(state, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits
     junction = n_t > 1 and abs(levels_ft[k] - t_levels_ft[n_t - 1]) < 1e-6
     for step in range(n_c):
         c = (first + step) % n_c
-        good, ve, dp, tt = band_flight(pm, air, h, drop, v0, gammas[c], mus[c], limits[0], limits[1], limits[2],
-                                       limits[3], k == zero, limits[4], limits[5])
-        if not good:
+        if not band_admits(h - drop, gammas[c], mus[c], limits[5]):
+            continue
+        status, ve, dp, tt = descent(d_good, d_flight, k, dj, dt, dl, du, c)
+        if status == FLY:  # off the table, or the cell's nodes disagree: the descent itself
+            if not have_air:
+                air, have_air = band_air(pm, h, drop), True
+            good, ve, dp, tt = descend(pm, air, drop, v0, gammas[c], mus[c], limits[0], limits[1], limits[2], limits[3])
+        else:
+            good = status == CAN
+        if not (good and sink_within(ve, gammas[c], k == zero, limits[4])):
             continue
         fast = -1  # band_step's fast-basin test, made once the control could be recorded (exact)
         length = -drop / math.tan(gammas[c])
@@ -273,14 +287,14 @@ def read_terminal(state, t_values, t_levels_ft, t_axes, pm, gammas, mus, limits,
 
 @nb.njit(cache=True)
 def reads(states, values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits, wind_altitude_ft, wind_bounds,
-          constraint_box, t_values, t_levels_ft, t_axes):
+          constraint_box, t_values, t_levels_ft, t_axes, d_good, d_flight, d_axes):
     """-read value for each row of states (n, 6) (positive inside); NaN off the V axis."""
     res = np.empty(states.shape[0])
     plan = np.empty(4)
     for i in range(states.shape[0]):
         value, on = read(states[i], values, levels_ft, axes, pm, fast_vf, fmaps, gammas, mus, limits,
-                         wind_altitude_ft, wind_bounds, constraint_box, t_values, t_levels_ft, t_axes, plan, math.nan,
-                         -math.inf)
+                         wind_altitude_ft, wind_bounds, constraint_box, t_values, t_levels_ft, t_axes, d_good,
+                         d_flight, d_axes, plan, math.nan, -math.inf)
         res[i] = -value if on else np.nan
     return res
 
@@ -304,8 +318,8 @@ def margin_one(state, fast_sign, energy, work, out, above):
         out[0], out[1], out[2], out[3] = math.nan, math.nan, math.nan, math.nan
         return fast
     vs, on_slow = read(state, energy[0], energy[1], energy[2], energy[3], energy[4], energy[5], energy[6],
-                       energy[7], energy[8], energy[9], energy[10], energy[11], energy[12], energy[13], energy[14], out,
-                       math.nan, -above if above > -math.inf else -math.inf)
+                       energy[7], energy[8], energy[9], energy[10], energy[11], energy[12], energy[13], energy[14],
+                       energy[15], energy[16], energy[17], out, math.nan, -above if above > -math.inf else -math.inf)
     if not (on_fast and on_slow):
         return math.nan
     return min(fast, -vs)

@@ -11,7 +11,8 @@ problem, evolved by the point-mass drag, so the slow value accounts for the ener
 
 Model, per height band (the bands of testbed.envelope._band_tops; every band top is a
 stored level, its height in the value function's metadata "levels_ft", so the value read
-between two levels is exactly the march's step from the level below):
+between two levels is the march's step from the level below, its descents interpolated
+from a table made with the envelope, testbed.descent_table):
 - a pseudo-control is a flight-path angle gamma (GAMMAS_DEG) and a bank |mu| (BANKS_DEG)
   on either side, held over the band: the lift holds gamma, L cos(mu) = g cos(gamma)
   (quasi-steady flight path, the command testbed.safety flies), alpha from the C_L table;
@@ -384,14 +385,27 @@ def band_flight(pm, air, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_
                 wings_level_ft):
     """band_step without its fast-basin test, for a reader that makes that test (the
     dearest after the descent) only for the pseudo-controls that could be its best."""
-    if mu != 0.0 and h_top - ds < wings_level_ft - 1e-6:
-        return False, v0, 0.0, 0.0
-    if gamma < FINAL_MIN_GAMMA_RAD and h_top - ds < FINAL_BELOW_FT - 1e-6:
+    if not band_admits(h_top - ds, gamma, mu, wings_level_ft):
         return False, v0, 0.0, 0.0
     good, ve, dp, tt = descend(pm, air, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max)
-    if good and ends_on_runway and -ve * math.sin(gamma) > max_sink:
-        good = False
-    return good, ve, dp, tt
+    return good and sink_within(ve, gamma, ends_on_runway, max_sink), ve, dp, tt
+
+
+@nb.njit(cache=True)
+def band_admits(h_end, gamma, mu, wings_level_ft):
+    """The band's rules before its descent, by the height h_end (ft) it ends at: wings
+    level in a band that ends below wings_level_ft, no steeper than FINAL_MIN_GAMMA_RAD in
+    one that ends below FINAL_BELOW_FT."""
+    if mu != 0.0 and h_end < wings_level_ft - 1e-6:
+        return False
+    return not (gamma < FINAL_MIN_GAMMA_RAD and h_end < FINAL_BELOW_FT - 1e-6)
+
+
+@nb.njit(cache=True)
+def sink_within(ve, gamma, ends_on_runway, max_sink):
+    """The band's rule after its descent: in the band that ends on the runway, the
+    touchdown sink -V sin(gamma) (ft/s, V the end speed) within max_sink."""
+    return not (ends_on_runway and -ve * math.sin(gamma) > max_sink)
 
 
 @nb.njit(cache=True)

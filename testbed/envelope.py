@@ -68,7 +68,7 @@ from testbed.vehicle import load_vehicle
 from testbed.winds import load_profile
 
 FORMAT_VERSION = 2
-_TESTBED_FILES = ("energy_slow.py", "energy_terminal.py", "envelope.py", "rlv_systems.py", "constraints.py", "pointmass.py", "aero.py", "atmosphere.py", "winds.py")
+_TESTBED_FILES = ("energy_slow.py", "energy_terminal.py", "descent_table.py", "envelope.py", "rlv_systems.py", "constraints.py", "pointmass.py", "aero.py", "atmosphere.py", "winds.py")
 
 
 def code_version():
@@ -305,10 +305,11 @@ def _domain_slow(problem, h, x, y, touchdown, ceiling_ft, dh):
 
 # The envelope ------------------------------------------------------------------------------------
 
-def energy_read_args(env):
-    """The arguments after `states` of testbed.energy_slow.reads for an envelope whose slow
-    value has a speed axis (slow_by_height_speed)."""
-    from testbed import energy_slow as es
+def energy_read_args(env, tabled=True):
+    """The arguments after `states` of testbed.energy_read.reads for an envelope whose slow
+    value has a speed axis (slow_by_height_speed); tabled=False: with an empty descent
+    table, so that every reading flies its descents (the exact reading, for comparisons)."""
+    from testbed import descent_table as dt, energy_slow as es
     meta, slow = env.meta, env.slow
     stretch = meta["stretch"]
     scales = [tuple(stretch[k]) for k in ("h", "x", "y")] + [(0.0, 0.0), (0.0, 0.0)]
@@ -326,7 +327,33 @@ def energy_read_args(env):
                       meta["spec"].get("wings_level_below_ft", 20.0)]),
             np.array(table["altitude_ft"], float), np.array(table["bounds"], float),
             np.array([lim["min_x_ft"], lim["max_x_ft"], lim["max_abs_y_ft"], lim["x_tol_ft"], lim["y_tol_ft"]])
-            ) + terminal_read_args(env.terminal, axes, values.dtype)
+            ) + terminal_read_args(env.terminal, axes, values.dtype) + (env.descents() if tabled else dt.empty())
+
+
+def build_descents(slow, meta):
+    """The descent table (testbed.descent_table) of an energy-aware slow value: its bands
+    between stored levels, its V axis, and the point mass and limits its readings use."""
+    from testbed import descent_table as dt, energy_slow as es
+    pm, alpha_hi, _sink = flare_limit(meta["flare"])
+    lim = meta["limits"]
+    gammas, mus = es.controls()
+    return dt.build(pm, np.array(slow.metadata["levels_ft"], dtype=np.float64), float(slow.grid.lo[4]),
+                    float(slow.grid.spacing[4]), int(slow.grid.shape[4]), gammas, mus, lim["min_alpha_rad"], alpha_hi,
+                    lim["min_speed_fps"], lim["max_speed_fps"])
+
+
+def _check_descents(descents, slow):
+    """The descent table read from a file, refused (ValueError) unless its shape is the
+    one its readings index for this slow value: a compiled reading does not check bounds."""
+    from testbed import descent_table as dt, energy_slow as es
+    good, flight, axes = descents
+    n_levels, n_v = len(slow.metadata["levels_ft"]), (int(slow.grid.shape[4]) - 1) * dt.SPEED_REFINE + 1
+    want = (n_levels - 1, dt.DROP_NODES, n_v, len(es.controls()[0]))
+    if good.shape != want or flight.shape != want + (3,) or axes.shape != (4,) or \
+            (int(axes[2]), int(axes[3])) != (n_v, dt.DROP_NODES) or good.dtype != np.int8:
+        raise ValueError(f"descent table of shape {good.shape}, {flight.shape}, {axes.shape} ({good.dtype}), "
+                         f"expected {want}, {want + (3,)}, (4,) (int8) for this slow value")
+    return descents
 
 
 def terminal_read_args(terminal, axes, dtype):
@@ -352,9 +379,10 @@ class Envelope:
     """Value functions of the fast and slow problems (and optionally 6D) with their
     metadata; margin and membership of states (h, x, y, V, gamma, psi) in ft, ft/s, rad."""
 
-    def __init__(self, fast, slow, sixd, meta, terminal=None):
+    def __init__(self, fast, slow, sixd, meta, terminal=None, descents=None):
         self.fast, self.slow, self.sixd, self.meta = fast, slow, sixd, dict(meta)
         self.terminal = terminal  # energy-aware: the terminal value with gamma a state (energy_terminal)
+        self._descents = descents  # energy-aware: the readings' descent table (descents())
         self._fast_sign = 1.0 if fast.metadata["set"] == "V >= 0" else -1.0
         self._slow_sign = 1.0 if slow.metadata["set"] == "V >= 0" else -1.0
         stretch = self.meta.get("stretch", {})
@@ -380,6 +408,14 @@ class Envelope:
     @property
     def formulation(self):
         return self.meta["formulation"]
+
+    def descents(self):
+        """(good, flight, axes): the energy-aware readings' descent table (testbed.descent_table),
+        stored with the envelope; built here for one made in memory or written before the
+        table was stored (about a second on the quickstart grids)."""
+        if self._descents is None:
+            self._descents = build_descents(self.slow, self.meta)
+        return self._descents
 
     def grid_state(self, state, gamma=False):
         """States (..., 6) in the value functions' grid coordinates: h, x, y stretched, and
@@ -468,6 +504,8 @@ class Envelope:
                 arrays[f"{name}__{key}"] = array
             arrays[f"{name}__metadata"] = np.array(vf._metadata_json())
             arrays[f"{name}__content_hash"] = np.array(vf.content_hash())
+        if self._speed_axis:
+            arrays["descent__good"], arrays["descent__flight"], arrays["descent__axes"] = self.descents()
         arrays["meta"] = np.array(json.dumps(self.meta, sort_keys=True))
         arrays["content_hash"] = np.array(_hash_arrays(arrays))
         tmp = path.with_name(path.name + ".tmp")
@@ -535,7 +573,10 @@ def load(path, verify=True):
                 raise ValueError(f"array {name} is {kind} ({a.dtype}), expected real numbers")
         sixd = _value_function(data, "sixd") if "sixd__values" in data else None
         terminal = _value_function(data, "terminal") if "terminal__values" in data else None
-        return Envelope(_value_function(data, "fast"), _value_function(data, "slow"), sixd, meta, terminal)
+        slow = _value_function(data, "slow")
+        descents = (_check_descents(tuple(data[f"descent__{k}"] for k in ("good", "flight", "axes")), slow)
+                    if "descent__good" in data else None)
+        return Envelope(_value_function(data, "fast"), slow, sixd, meta, terminal, descents)
     except (KeyError, ValueError, TypeError, AttributeError) as exc:
         raise InputError(f"{path}: not a valid envelope file: {exc}") from None
 
@@ -861,7 +902,7 @@ def slow_by_height_speed(problem, fast_vf, progress=print, prune=True):
     """The energy-aware reach-avoid slow value function (testbed.energy_slow) on the grid
     (h, x, y, psi, V): the slow grid's (h, x, y, psi) and a V axis (energy_slow.speed_axis),
     marched upward from the touchdown box and speed band at h = 0 with the slow grid's h
-    levels as the band tops (so that a reading between levels is exactly the march's step).
+    levels as the band tops (so that a reading between levels is the march's step).
     Positive outside, in the touchdown box's tolerances (speed terms in max_sink_fps).
     prune False: the exhaustive search (the same values, slower), for the benchmark."""
     from testbed import energy_slow as es

@@ -58,7 +58,8 @@ evaluated only where the controller flies, and in full at once while it flies (i
 often flies on). On an energy-aware envelope the present, predicted and look-ahead
 readings each keep their own plan buffer, so each starts from the pseudo-control that was
 best at its own state one decision before (energy_read.read's warm start: the same
-values and plans, less work).
+values and plans, less work), and the whole decision is one compiled call
+(_decide_energy): numba's dispatch over the envelope's arrays costs about 5 us a call.
 """
 
 import math
@@ -169,7 +170,7 @@ def _decomposition_speed(state, fast_vf, fast_params, pm, maps, energy, work, pl
     stop = -above if above > -math.inf and on_fast and min(-vf, m_flare) > above else -math.inf
     vs, on_slow = energy_read(state, energy[0], energy[1], energy[2], energy[3], energy[4], energy[5], energy[6],
                               energy[7], energy[8], energy[9], energy[10], energy[11], energy[12], energy[13],
-                              energy[14], plan, bank_now, stop)
+                              energy[14], energy[15], energy[16], energy[17], plan, bank_now, stop)
     m_f, m_s = -vf, -vs
     if stop > -math.inf and plan[0] != plan[0]:  # the reading stopped: the margin is proven above `above`
         return math.nan, math.nan, (min(m_f, m_flare, m_s) if on_fast and on_slow else np.nan), m_f, m_s
@@ -303,6 +304,10 @@ class Policy:
             self._last_key = key
         return self._last
 
+    def forget(self):
+        """Drop the last evaluation: a compiled caller (_decide_energy) has used the buffers."""
+        self._last_key, self._last = None, None
+
     def evaluate(self, state6, bank_now=math.nan):
         """(alpha rad, bank rad, margin) at one state (h, x, y, V, gamma, psi); margin NaN
         off the grids. bank_now: the vehicle's actual bank (rad), if known (_decomposition_speed)."""
@@ -427,18 +432,16 @@ class SafetyController:
         self.look_ahead_s = float(look_ahead_s)
         self.policy = Policy(envelope, problem, source)
         self._envelope, self._source = envelope, source
-        # an energy-aware envelope's look-ahead in one compiled call (_held_margin_exceeds)
-        # and its present margin (energy_read.margin_one, Envelope.margin's reading):
-        # Envelope.margin_exceeds's reading arguments, with scratch and plan buffers of
-        # their own, each plan buffer the warm start of its own kind of state (energy_read.read)
+        # an energy-aware envelope's decisions with the lead are one compiled call
+        # (_decide_energy); its look-ahead and present readings have (work, plan) buffers
+        # of their own, each plan buffer the warm start of its own kind of state
+        # (energy_read.read), as the Policy's is of the predicted states
         self._held = self._present = None
         if source != "6d" and self.policy._speed_axis:
-            def reading():  # margin_one's arguments after the state, with buffers of its own
-                return envelope._fast_sign, envelope._energy_args, np.empty(6), np.zeros(5)
-            self._held, self._present = reading(), reading()
+            self._held, self._present = (np.empty(6), np.zeros(5)), (np.empty(6), np.zeros(5))
         self.interventions = []
         self.intervening = False
-        self._state = np.empty(6)
+        self._state, self._attitude = np.empty(6), np.empty(4)
         self._loop = np.array(problem.vehicle.attitude_loop, dtype=np.float64)
 
     def decide(self, t_s, state6, nominal_alpha_rad, nominal_bank_rad, attitude=None, wind_fps=(0.0, 0.0)):
@@ -453,11 +456,23 @@ class SafetyController:
         # margin + hysteresis; the controller flies (or goes on flying) unless the margin
         # is above it (NaN, an unknown value, is not trusted)
         threshold = self.margin + (self.hysteresis if self.intervening else 0.0)
-        if self.lead_s > 0.0 and attitude is not None:
+        if self.lead_s > 0.0 and attitude is not None and self._present is not None:
+            margin = self.policy.evaluated_margin(s)  # the present margin, if worst_wind has just read it
+            a = self._attitude
+            a[0], a[1] = attitude[0], attitude[1]
+            a[2], a[3] = (attitude[2], attitude[3]) if len(attitude) > 2 else (0.0, 0.0)
+            steps = max(1, math.ceil(self.look_ahead_s / LOOK_AHEAD_STEP_S - 1e-9)) if self.look_ahead_s > 0.0 else 0
+            p = self.policy
+            alpha, bank, clear, margin = _decide_energy(
+                s, float(nominal_alpha_rad), float(nominal_bank_rad), a, float(wind_fps[0]), float(wind_fps[1]),
+                threshold, self.intervening, margin is not None, 0.0 if margin is None else margin, self.lead_s,
+                self._loop, steps, self.look_ahead_s / max(steps, 1), p._fast_vf, p._fast.params, p._pm, p._maps,
+                p._energy, p._work, p._plan, self._envelope._fast_sign, self._present, self._held)
+            p.forget()  # its buffers now hold the decision's readings
+        elif self.lead_s > 0.0 and attitude is not None:
             margin = self.policy.evaluated_margin(s)  # the present margin, logged
             if margin is None:
-                margin = (margin_one(s, *self._present, -math.inf) if self._present is not None
-                          else self._envelope.margin(s, self._source))
+                margin = self._envelope.margin(s, self._source)
             rates = (attitude[2], attitude[3]) if len(attitude) > 2 else (0.0, 0.0)
             ahead = predict(self.policy._pm, s, attitude[0], rates[0], attitude[1], rates[1], attitude[0], attitude[1],
                             wind_fps[0], wind_fps[1], self.lead_s, self._loop)
@@ -492,9 +507,6 @@ class SafetyController:
         look_ahead_s from state takes the point mass (False off the grids, below the runway
         among them)."""
         steps = max(1, math.ceil(self.look_ahead_s / LOOK_AHEAD_STEP_S - 1e-9))
-        if self._held is not None:
-            return bool(_held_margin_exceeds(self.policy._pm, state, alpha_rad, bank_rad, wind_fps[0], wind_fps[1],
-                                             steps, self.look_ahead_s / steps, *self._held, float(threshold)))
         for _ in range(steps):
             state = rk4_step(self.policy._pm, state, alpha_rad, bank_rad, wind_fps[0], wind_fps[1],
                              self.look_ahead_s / steps)
@@ -516,6 +528,51 @@ def _held_margin_exceeds(pm, state, alpha, bank, wx, wy, steps, dt_s, fast_sign,
     for _ in range(steps):
         state = rk4_step(pm, state, alpha, bank, wx, wy, dt_s)
     return margin_one(state, fast_sign, energy, work, plan, threshold) > threshold
+
+
+@nb.njit(cache=True)
+def _decide_energy(state, nominal_alpha, nominal_bank, attitude, wx, wy, threshold, intervening, margin_known,
+                   known_margin, lead_s, loop, steps, dt_s, fast_vf, fast_params, pm, maps, energy, work, plan,
+                   fast_sign, present, held):
+    """SafetyController.decide with the lead on an energy-aware envelope, in one compiled
+    call instead of five to seven (each costing about 5 us of numba's dispatch over the
+    envelope's arrays): the same readings, tests and order as its Python path. attitude:
+    (alpha, bank, alpha rate, bank rate) rad, rad/s; present and held: (work, plan) buffers of
+    the present and look-ahead readings; work and plan the Policy's (the predicted
+    state's). known_margin: the present margin when margin_known (worst_wind's evaluation
+    at the same state). Returns (alpha, bank, clear, present margin); alpha and bank NaN
+    where clear (the nominal command flies)."""
+    margin = known_margin if margin_known else margin_one(state, fast_sign, energy, present[0], present[1], -math.inf)
+    ahead = predict(pm, state, attitude[0], attitude[2], attitude[1], attitude[3], attitude[0], attitude[1], wx, wy,
+                    lead_s, loop)
+    bank_now = attitude[1]
+    alpha, bank, evaluated = math.nan, math.nan, False
+    if intervening and ahead[0] > 0.0:  # flying, it most often flies on: the command there read in full at once
+        alpha, bank, m_ahead, _f, _s = _decomposition_speed(ahead, fast_vf, fast_params, pm, maps, energy, work, plan,
+                                                            bank_now, -math.inf)
+        evaluated = True
+    clear = margin > threshold
+    if clear:
+        if evaluated:
+            clear = m_ahead > threshold
+        else:
+            a, b, m_ahead, _f, _s = _decomposition_speed(ahead, fast_vf, fast_params, pm, maps, energy, work, plan,
+                                                         bank_now, threshold)
+            clear = m_ahead > threshold
+            if plan[0] == plan[0]:  # a reading that did not stop is the whole evaluation
+                alpha, bank, evaluated = a, b, True
+    if clear and steps > 0:
+        clear = _held_margin_exceeds(pm, ahead, nominal_alpha, nominal_bank, wx, wy, steps, dt_s, fast_sign, energy,
+                                     held[0], held[1], threshold)
+    if clear:
+        return math.nan, math.nan, True, margin
+    if not ahead[0] > 0.0:  # predicted below the runway: no plan there, fly the present's
+        alpha, bank, _m, _f, _s = _decomposition_speed(state, fast_vf, fast_params, pm, maps, energy, work, plan,
+                                                       bank_now, -math.inf)
+    elif not evaluated:
+        alpha, bank, _m, _f, _s = _decomposition_speed(ahead, fast_vf, fast_params, pm, maps, energy, work, plan,
+                                                       bank_now, -math.inf)
+    return alpha, bank, False, margin
 
 
 def fly_point_mass(policy, problem, state, worst_wind=True, dt_s=0.05, t_max_s=400.0):

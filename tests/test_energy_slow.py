@@ -160,10 +160,10 @@ def test_the_compiled_look_ahead_is_the_steps_and_the_reading_one_by_one(small):
     it (so that any difference in that state shows), over states from near the ground to
     the top of the domain."""
     from testbed.pointmass import rk4_step
-    from testbed.safety import SafetyController
+    from testbed.safety import SafetyController, _held_margin_exceeds
     problem, env, _path, _file = small
     controller = SafetyController(env, problem, 0.0, 0.005, lead_s=0.6, look_ahead_s=3.0)
-    assert controller._held is not None  # the compiled path
+    assert controller._held is not None  # the compiled path's buffers
     pm, rng = problem.point_mass(), np.random.default_rng(12)
     checked = 0
     for s in _random_states(problem, 400, 13):
@@ -177,7 +177,9 @@ def test_the_compiled_look_ahead_is_the_steps_and_the_reading_one_by_one(small):
             thresholds += [margin, np.nextafter(margin, -math.inf)]
             checked += 1
         for threshold in thresholds:
-            assert controller._nominal_clear(s, *command, wind, threshold) == (margin > threshold), (s, threshold)
+            got = _held_margin_exceeds(pm, s, *command, *wind, 6, 0.5, env._fast_sign, env._energy_args,
+                                       *controller._held, threshold)
+            assert got == (margin > threshold), (s, threshold)
     assert checked >= 100, checked
 
 
@@ -510,9 +512,10 @@ def energy_pilot_rows(small, tmp_path_factory):
 WORST_CASE_GAP = pytest.mark.xfail(strict=True, reason=(
     "measured on this coarse energy-aware envelope (terminal march below 120 ft, wings level below 20 ft, the whole "
     "box and heading limit aimed for, as SMALL says; margins up "
-    "to about 0.02): of these 12 starts the controller lands all 12 under sampled winds and 10 under the worst-case "
-    "wind (misses x, 116 and 127 ft long), since the lead carries the attitude's motion through the inner loop "
-    "(stop 23; 9 and 12 before); careless-pilot.toml lands 2,395 of 2,400 over seeds 11 to 16 and both winds "
+    "to about 0.02): of these 12 starts the controller lands all 12 under sampled winds and 11 under the worst-case "
+    "wind (the miss x, 116 ft long) since the readings' descents come from the envelope's table (stop 27; 10 "
+    "before, misses 116 and 127 ft long, since the lead carries the attitude's motion through the inner loop, "
+    "stop 23); careless-pilot.toml lands 2,396 of 2,400 over seeds 11 to 16 and both winds "
     "(README, 'What the envelope does not yet do')"))
 
 
@@ -534,7 +537,7 @@ def test_the_controller_on_the_energy_aware_envelope_lands_more_than_the_pilot_a
 
 def _four_d_args(args):
     """energy_read arguments with the terminal part left out: the 4-D march's reading."""
-    return args[:12] + envelope.terminal_read_args(None, args[2], args[0].dtype)
+    return args[:12] + envelope.terminal_read_args(None, args[2], args[0].dtype) + args[15:]
 
 
 def test_the_terminal_value_is_stored_below_its_top_and_the_march_above_takes_the_best_gamma(small):
@@ -639,3 +642,84 @@ def test_the_plans_lift_is_sized_for_the_actual_bank(small):
     want = (s[3] * GAMMA_GAIN_PER_S * (gamma_star - s[4]) + g * math.cos(s[4])) / math.cos(math.radians(40.0))
     assert alpha_banked == pytest.approx(alpha_for_lift(pm, s[0], s[3], want, d.min_alpha_rad, d.max_alpha_rad))
     assert alpha_banked > alpha_plain or alpha_banked == d.max_alpha_rad
+
+
+def test_the_descent_table_holds_the_descents_and_the_marchs_own(small):
+    """testbed.descent_table: nodes of the envelope's table are energy_slow.descend at their
+    drop and airspeed, and at each band's whole drop and the V axis's nodes the march's own
+    band tables (energy_slow.band_tables, wherever the march could fly the pseudo-control)."""
+    from testbed import descent_table as dt, energy_slow as es
+    problem, env, _path, _file = small
+    good, flight, axes = env.descents()
+    args = envelope.energy_read_args(env)
+    levels, pm, limits = args[1], args[3], args[8]
+    gammas, mus = es.controls()
+    rng = np.random.default_rng(31)
+    for _ in range(300):
+        b, j, l, c = (int(rng.integers(n)) for n in good.shape)
+        lo, hi = levels[b], levels[b + 1]
+        ds = hi - lo if j == dt.DROP_NODES - 1 else (hi - lo) * j / (dt.DROP_NODES - 1)
+        v0 = axes[0] + axes[1] * l
+        ok, ve, dp, tt = es.descend(pm, es.band_air(pm, lo + ds, ds), ds, v0, gammas[c], mus[c], *limits[:4])
+        assert good[b, j, l, c] == ok and np.allclose(flight[b, j, l, c], (ve, dp, tt), rtol=1e-12, atol=1e-9)
+    grid, fast_args, fmaps = env.slow.grid, envelope.queries.lookup_args(env.fast), envelope.fast_maps(problem)
+    v_nodes = grid.coordinate_vectors[4]
+    compared = 0
+    for b in range(2, len(levels) - 1, 3):  # bands above the runway
+        lo, hi = levels[b], levels[b + 1]
+        ok, v_end, dpsi, t = es.band_tables(pm, fast_args, fmaps, hi, hi - lo, v_nodes, gammas, mus, *limits[:4],
+                                            lo <= 1e-6, limits[4], limits[5])
+        table = flight[b, -1, ::dt.SPEED_REFINE]
+        assert np.all(good[b, -1, ::dt.SPEED_REFINE][ok] == 1)
+        for k, got in enumerate((v_end, dpsi, t)):
+            np.testing.assert_allclose(table[..., k][ok], got[ok], rtol=1e-12, atol=1e-9)
+        compared += int(ok.sum())
+    assert compared > 1000, compared
+
+
+def test_the_tabled_reading_is_the_flown_one_to_its_interpolation(small):
+    """Readings with the descent table against readings that fly every descent
+    (energy_read_args(tabled=False): the march's step itself) over the domain: the same
+    value at the table's nodes (states on a level, at the V axis's nodes), and elsewhere,
+    within one unit of the boundary (the box's tolerances), within the interpolation's
+    error and on the same side of it. Measured here: 99th percentile 0.0019, largest
+    0.0075; on quickstart.toml's finer levels, 20,000 random states: 8e-4 and 0.013 over
+    all the states. Deep outside (values beyond 5: arcs of up to 17,000 ft at -1 deg
+    across wide bands) the values differ by a few per cent (docs/controller.md)."""
+    problem, env, _path, _file = small
+    tabled, flown = envelope.energy_read_args(env), envelope.energy_read_args(env, tabled=False)
+    approach = np.random.default_rng(35).uniform([150.0, -10000.0, -300.0, 190 * FPS_PER_KT, -0.2, -0.09],
+                                                 [1800.0, -2000.0, 300.0, 230 * FPS_PER_KT, -0.1, 0.09], (2000, 6))
+    states = np.concatenate([_random_states(problem, 3000, 33), approach])
+    states = states[states[:, 0] > env.terminal.metadata["levels_ft"][-1] + 1.0]  # the terminal reading flies its own
+    a, b = energy_read.reads(states, *tabled), energy_read.reads(states, *flown)
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    near = np.isfinite(a) & (np.abs(b) < 1.0)
+    diff = np.abs(a - b)[near]
+    assert near.sum() > 800 and np.quantile(diff, 0.99) < 5e-3 and diff.max() < 0.02, (np.quantile(diff, 0.99), diff.max())
+    assert np.all((a[near] > 0.0) == (b[near] > 0.0)) and np.sum(b[near] > 0.0) >= 50, np.sum(b[near] > 0.0)
+    levels = np.asarray(env.slow.metadata["levels_ft"])
+    on = states[:500].copy()
+    rng = np.random.default_rng(34)
+    on[:, 0] = rng.choice(levels[levels > env.terminal.metadata["levels_ft"][-1] + 1.0], len(on))
+    on[:, 3] = rng.choice(env.slow.grid.coordinate_vectors[4], len(on))
+    np.testing.assert_allclose(energy_read.reads(on, *tabled), energy_read.reads(on, *flown), rtol=0, atol=1e-12)
+
+
+def test_an_envelope_file_keeps_its_descent_table_and_a_damaged_one_is_refused(small, tmp_path):
+    """The envelope file stores the descent table (loaded, not rebuilt: the same arrays as a
+    build), and a table of the wrong shape for its slow value (a compiled reading does not
+    check its indices) is refused on load, naming the file."""
+    from testbed.errors import InputError
+    _problem, env, _path, file = small
+    loaded = envelope.load(file)
+    assert loaded._descents is not None
+    for got, built in zip(loaded.descents(), envelope.build_descents(env.slow, env.meta)):
+        np.testing.assert_array_equal(got, built)
+    good, flight, axes = loaded.descents()
+    damaged = envelope.Envelope(env.fast, env.slow, None, env.meta, env.terminal,
+                                (good[:, :-1].copy(), flight[:, :-1].copy(), axes))
+    path = tmp_path / "damaged.npz"
+    damaged.save(path)
+    with pytest.raises(InputError, match="damaged.npz.*descent table of shape"):
+        envelope.load(path)
