@@ -199,10 +199,10 @@ def controller_case(args):
         baseline.policy._energy = flown
         result["decision_flown_descents_us"] = round(per_call_us(
             lambda s: baseline.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0))), 2)
-        work, plan = np.empty(6), np.zeros(5)
         for name, energy in (("reading_us", env._energy_args), ("reading_flown_descents_us", flown)):
-            result[name] = round(per_call_us(lambda s, e=energy: margin_one(s, env._fast_sign, e, work, plan,
-                                                                            -math.inf)), 2)
+            work, plan = np.empty(6), np.zeros(5)  # each its own warm start
+            result[name] = round(per_call_us(lambda s, e=energy, w=work, p=plan: margin_one(s, env._fast_sign, e, w, p,
+                                                                                          -math.inf)), 2)
     return result
 
 

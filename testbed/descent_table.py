@@ -3,27 +3,33 @@
 Why: a reading of the energy-aware slow value (testbed.energy_read.read) flies each of its
 60 pseudo-controls down from the state to the stored level below (energy_slow.descend: 4
 midpoint steps, 8 lift inversions). Those descents were three quarters of a reading (46 of
-62 us on random quickstart states), and a controller decision reads the envelope up to
-three times. A descent depends on the state only through its height and airspeed, so it
+62 us on random quickstart states, a scratch timing), and a controller decision reads
+the envelope up to three times. A descent depends on the state only through its height and airspeed, so it
 is computed here once, with the envelope, for every band (between two stored levels), on
 DROP_NODES drops below the band's top and the slow V axis refined SPEED_REFINE times, and
 a reading interpolates it bilinearly in (drop, V).
 
 What stays exact: the table's nodes are the descents themselves, and the march's own (the
-whole band at the V axis's nodes) are among them, read back unchanged. Wherever the four
-nodes around a state disagree on whether the pseudo-control can fly (its lift or the
-speed limits run out inside the cell), or the state is off the table, the reading flies
-the descent itself (status FLY). The band's other rules (wings level near the ground, the
-steepest final, the touchdown sink) stay the reader's, on the interpolated end speed.
+whole band at the V axis's nodes) are among them, read back to rounding (the V nodes are
+the stored axis's, lo + step i; the air at a node is taken at its own height). Wherever
+the four nodes around a state disagree on whether the pseudo-control can fly (its lift or
+the speed limits run out inside the cell), or the state is off the table, the reading
+flies the descent itself (status FLY). That assumes a pseudo-control that can fly at the
+four corners of a cell can fly inside it: the limits are crossed once along V and along
+the drop, not twice within 3.7 ft/s or a sixteenth of a band. The band's other rules
+(wings level near the ground, the steepest final, the touchdown sink) stay the reader's,
+on the interpolated end speed.
 
 What is interpolated: the end speed is not linear in the drop where a shallow, banked
 pseudo-control bleeds speed fast (-1 deg at 60 deg of bank loses tens of ft/s per 10 ft
 of drop, across aero-table breakpoints). Measured on the quickstart grids (200,000 random
 descents): the end speed's error at the 99th percentile 0.45 ft/s with 9 drop nodes, 0.14
 with 17, 0.05 with 33 (largest 5.0, 2.1, 0.85 ft/s), against the V axis's 29.5 ft/s. 17
-nodes: 61 MB and about 1.5 s per envelope. The terminal bands (gamma a state,
-testbed.energy_terminal) are not tabulated: a third input, and their ground track would
-be off by up to 14 ft at the touchdown box from a table of this size."""
+nodes: 61 MB and about 1.5 s per envelope. The table spans every band between stored
+levels, but readings use only those above the runway and the terminal top (gamma a state
+below it, testbed.energy_terminal, whose readings fly their own descents: a third input,
+and their ground track would be off by up to 14 ft at the touchdown box from a table of
+this size): 7 of the quickstart envelope's 34 bands are unused."""
 
 import math
 
@@ -83,10 +89,10 @@ def cell(table_axes, n_bands, levels_ft, k, drop, v0):
     """(j, t, l, u): the table cell of a state drop ft above level k (in band k) at airspeed
     v0 ft/s, its lower drop node j and V node l and the weights t and u of the upper ones;
     j = -1 off the table (no band k, V off the table, or an empty table)."""
-    if k < 0 or k >= n_bands:
+    n_d, n_v = int(table_axes[3]), int(table_axes[2])
+    if k < 0 or k >= n_bands or n_d < 2 or n_v < 2:
         return -1, 0.0, 0, 0.0
     width = levels_ft[k + 1] - levels_ft[k]
-    n_d, n_v = int(table_axes[3]), int(table_axes[2])
     fd = _snap(drop / width * (n_d - 1))
     fv = _snap((v0 - table_axes[0]) / table_axes[1])
     if not (0.0 <= fd <= n_d - 1 and 0.0 <= fv <= n_v - 1):

@@ -383,8 +383,8 @@ def band_step(pm, air, fast_vf, fmaps, h_top, ds, v0, gamma, mu, alpha_lo, alpha
 @nb.njit(cache=True)
 def band_flight(pm, air, h_top, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max, ends_on_runway, max_sink,
                 wings_level_ft):
-    """band_step without its fast-basin test, for a reader that makes that test (the
-    dearest after the descent) only for the pseudo-controls that could be its best."""
+    """band_step's descent and rules without its fast-basin test (testbed.energy_read
+    applies the same rules to a tabulated descent: band_admits, then sink_within)."""
     if not band_admits(h_top - ds, gamma, mu, wings_level_ft):
         return False, v0, 0.0, 0.0
     good, ve, dp, tt = descend(pm, air, ds, v0, gamma, mu, alpha_lo, alpha_hi, v_min, v_max)

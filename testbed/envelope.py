@@ -343,16 +343,24 @@ def build_descents(slow, meta):
 
 
 def _check_descents(descents, slow):
-    """The descent table read from a file, refused (ValueError) unless its shape is the
-    one its readings index for this slow value: a compiled reading does not check bounds."""
+    """A descent table, refused (ValueError) unless it is one for this slow value: its
+    shape the one its readings index (a compiled reading does not check bounds), its
+    types, and its V axis the slow value's, refined (a table of another axis of the same
+    shape would be read at the wrong speeds)."""
     from testbed import descent_table as dt, energy_slow as es
     good, flight, axes = descents
     n_levels, n_v = len(slow.metadata["levels_ft"]), (int(slow.grid.shape[4]) - 1) * dt.SPEED_REFINE + 1
     want = (n_levels - 1, dt.DROP_NODES, n_v, len(es.controls()[0]))
-    if good.shape != want or flight.shape != want + (3,) or axes.shape != (4,) or \
-            (int(axes[2]), int(axes[3])) != (n_v, dt.DROP_NODES) or good.dtype != np.int8:
-        raise ValueError(f"descent table of shape {good.shape}, {flight.shape}, {axes.shape} ({good.dtype}), "
-                         f"expected {want}, {want + (3,)}, (4,) (int8) for this slow value")
+    if good.shape != want or flight.shape != want + (3,) or axes.shape != (4,) or good.dtype != np.int8 or \
+            flight.dtype != np.float64 or axes.dtype != np.float64:
+        raise ValueError(f"descent table of shape {good.shape} {flight.shape} {axes.shape} ({good.dtype}, "
+                         f"{flight.dtype}, {axes.dtype}), expected {want} {want + (3,)} (4,) (int8, float64, float64) "
+                         "for this slow value")
+    step = float(slow.grid.spacing[4]) / dt.SPEED_REFINE
+    if not (axes[0] == float(slow.grid.lo[4]) and abs(axes[1] - step) <= 1e-9 * step and
+            (int(axes[2]), int(axes[3])) == (n_v, dt.DROP_NODES)):
+        raise ValueError(f"descent table axes {axes.tolist()}, expected [{float(slow.grid.lo[4])}, {step}, {n_v}, "
+                         f"{dt.DROP_NODES}] (V lo ft/s, V step ft/s, V nodes, drop nodes) for this slow value")
     return descents
 
 
@@ -382,7 +390,8 @@ class Envelope:
     def __init__(self, fast, slow, sixd, meta, terminal=None, descents=None):
         self.fast, self.slow, self.sixd, self.meta = fast, slow, sixd, dict(meta)
         self.terminal = terminal  # energy-aware: the terminal value with gamma a state (energy_terminal)
-        self._descents = descents  # energy-aware: the readings' descent table (descents())
+        # energy-aware: the readings' descent table (descents()), checked against the slow value
+        self._descents = None if descents is None else _check_descents(descents, slow)
         self._fast_sign = 1.0 if fast.metadata["set"] == "V >= 0" else -1.0
         self._slow_sign = 1.0 if slow.metadata["set"] == "V >= 0" else -1.0
         stretch = self.meta.get("stretch", {})
@@ -412,7 +421,7 @@ class Envelope:
     def descents(self):
         """(good, flight, axes): the energy-aware readings' descent table (testbed.descent_table),
         stored with the envelope; built here for one made in memory or written before the
-        table was stored (about a second on the quickstart grids)."""
+        table was stored (about 1.5 s on the quickstart grids)."""
         if self._descents is None:
             self._descents = build_descents(self.slow, self.meta)
         return self._descents
@@ -574,8 +583,7 @@ def load(path, verify=True):
         sixd = _value_function(data, "sixd") if "sixd__values" in data else None
         terminal = _value_function(data, "terminal") if "terminal__values" in data else None
         slow = _value_function(data, "slow")
-        descents = (_check_descents(tuple(data[f"descent__{k}"] for k in ("good", "flight", "axes")), slow)
-                    if "descent__good" in data else None)
+        descents = tuple(data[f"descent__{k}"] for k in ("good", "flight", "axes")) if "descent__good" in data else None
         return Envelope(_value_function(data, "fast"), slow, sixd, meta, terminal, descents)
     except (KeyError, ValueError, TypeError, AttributeError) as exc:
         raise InputError(f"{path}: not a valid envelope file: {exc}") from None

@@ -38,7 +38,8 @@ are {V <= 0} with the control minimising V, the paper's {V >= 0} with it maximis
   computed only where the slow margin binds.
 - source "decomposition" with an energy-aware slow value (envelope key slow_speed_axis,
   testbed.energy_slow): the slow margin and its plan (gamma*, signed bank mu*, worst wind
-  corner) come from one reading (testbed.energy_read.read, the march's own step); the
+  corner) come from one reading (testbed.energy_read.read: the march's own step, its
+  descents interpolated from the envelope's table, testbed.descent_table); the
   flare rule is as above, the fast optimum flies only where the fast margin is at most
   min(slow margin, FAST_PRIORITY_MARGIN), else the plan: bank mu*, and the lift that
   brings gamma to gamma* at GAMMA_GAIN_PER_S. worst_wind is the plan's worst corner.
@@ -51,15 +52,16 @@ Speed: the systems and every array are built once in the constructor; an evaluat
 one call of a compiled function (stretch maps, value and gradient lookups, both optimal
 controls and the combination), with no numpy allocation on the Python side. With the
 lead, a decision evaluates the present margin in full (it is logged) and asks of the
-predicted and look-ahead states only whether their margin is above the threshold
-(Policy.margin_exceeds, Envelope.margin_exceeds: on an energy-aware envelope the reading
-stops at the first pseudo-control that proves it); the predicted state's command is
-evaluated only where the controller flies, and in full at once while it flies (it most
-often flies on). On an energy-aware envelope the present, predicted and look-ahead
-readings each keep their own plan buffer, so each starts from the pseudo-control that was
-best at its own state one decision before (energy_read.read's warm start: the same
-values and plans, less work), and the whole decision is one compiled call
-(_decide_energy): numba's dispatch over the envelope's arrays costs about 5 us a call.
+predicted and look-ahead states only whether their margin is above the threshold; the
+predicted state's command is evaluated only where the controller flies. On an
+energy-aware envelope the whole decision is one compiled call (_decide_energy: numba's
+dispatch over the envelope's arrays costs about 5 us a call), its "above the threshold?"
+readings stop at the first pseudo-control that proves it (Policy.margin_exceeds and
+Envelope.margin_exceeds make the same test of one state), the predicted state is read in
+full at once while the controller flies (it most often flies on), and the present,
+predicted and look-ahead readings each keep their own plan buffer, so each starts from
+the pseudo-control that was best at its own state one decision before
+(energy_read.read's warm start: the same values and plans, less work).
 """
 
 import math
@@ -325,9 +327,9 @@ class Policy:
     def margin_exceeds(self, state6, threshold, bank_now=math.nan):
         """Whether evaluate(state6, bank_now)'s margin is above `threshold` (False off the
         grids), with less work on an energy-aware envelope: its slow reading stops at the
-        first pseudo-control that proves it (the controller needs no command there while
-        it does not intervene). A reading that did not stop is the whole evaluation, kept
-        for the evaluate() at the same state that follows when the controller takes over."""
+        first pseudo-control that proves it (the test _decide_energy makes of the predicted
+        state, which needs no command while the nominal one flies). A reading that did not
+        stop is the whole evaluation, kept for an evaluate() at the same state."""
         if self.source == "6d" or not self._speed_axis:
             return self.evaluate(state6, bank_now)[2] > threshold
         key = self._key(state6, bank_now)
@@ -458,28 +460,22 @@ class SafetyController:
         threshold = self.margin + (self.hysteresis if self.intervening else 0.0)
         if self.lead_s > 0.0 and attitude is not None and self._present is not None:
             margin = self.policy.evaluated_margin(s)  # the present margin, if worst_wind has just read it
+            p = self.policy
+            p.forget()  # the kernel uses its buffers: no evaluation of them is kept, even if it raises
             a = self._attitude
             a[0], a[1] = attitude[0], attitude[1]
             a[2], a[3] = (attitude[2], attitude[3]) if len(attitude) > 2 else (0.0, 0.0)
             steps = max(1, math.ceil(self.look_ahead_s / LOOK_AHEAD_STEP_S - 1e-9)) if self.look_ahead_s > 0.0 else 0
-            p = self.policy
             alpha, bank, clear, margin = _decide_energy(
                 s, float(nominal_alpha_rad), float(nominal_bank_rad), a, float(wind_fps[0]), float(wind_fps[1]),
                 threshold, self.intervening, margin is not None, 0.0 if margin is None else margin, self.lead_s,
                 self._loop, steps, self.look_ahead_s / max(steps, 1), p._fast_vf, p._fast.params, p._pm, p._maps,
                 p._energy, p._work, p._plan, self._envelope._fast_sign, self._present, self._held)
-            p.forget()  # its buffers now hold the decision's readings
-        elif self.lead_s > 0.0 and attitude is not None:
-            margin = self.policy.evaluated_margin(s)  # the present margin, logged
-            if margin is None:
-                margin = self._envelope.margin(s, self._source)
+        elif self.lead_s > 0.0 and attitude is not None:  # the other envelopes: the same rule, call by call
+            margin = self._envelope.margin(s, self._source)  # the present margin, logged
             rates = (attitude[2], attitude[3]) if len(attitude) > 2 else (0.0, 0.0)
             ahead = predict(self.policy._pm, s, attitude[0], rates[0], attitude[1], rates[1], attitude[0], attitude[1],
                             wind_fps[0], wind_fps[1], self.lead_s, self._loop)
-            if self.intervening and ahead[0] > 0.0:
-                # flying, the controller most often flies on, with the command there: read
-                # it in full at once (kept: the test below then reads no more there)
-                self.policy.evaluate(ahead, attitude[1])
             # every test below only asks "above the threshold?", and runs only where the
             # ones before it passed: the margin at the predicted state, then the look-ahead
             # (it can only lower the margin); the command is evaluated only if it flies

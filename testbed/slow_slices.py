@@ -6,7 +6,7 @@ The 4-D slow value (h, x, y, psi) is interpolated at the position. The energy-aw
 projected on (h, x, y, psi) by its best V node (a position is inside when one of the
 axis's airspeeds is safe from it), then interpolated the same way, linearly in height
 between stored levels. The controller reads neither: it reads the state's own V by the
-march's own step from the level below (testbed.energy_read, ~30 us a reading, too slow
+march's own step from the level below (testbed.energy_read, 30 to 50 us a reading, too slow
 for the 10^5 positions of a figure at each of the V nodes); tests/test_energy_slow.py
 measures how often the two agree on the projection."""
 

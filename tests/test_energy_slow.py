@@ -708,8 +708,11 @@ def test_the_tabled_reading_is_the_flown_one_to_its_interpolation(small):
 
 def test_an_envelope_file_keeps_its_descent_table_and_a_damaged_one_is_refused(small, tmp_path):
     """The envelope file stores the descent table (loaded, not rebuilt: the same arrays as a
-    build), and a table of the wrong shape for its slow value (a compiled reading does not
-    check its indices) is refused on load, naming the file."""
+    build). A table of another shape or of another V axis than its slow value's (a
+    compiled reading does not check its indices, and would read another axis at the wrong
+    speeds) is refused: by the Envelope, and on load naming the file, its content hash
+    made to match."""
+    from testbed import arrayfile
     from testbed.errors import InputError
     _problem, env, _path, file = small
     loaded = envelope.load(file)
@@ -717,9 +720,18 @@ def test_an_envelope_file_keeps_its_descent_table_and_a_damaged_one_is_refused(s
     for got, built in zip(loaded.descents(), envelope.build_descents(env.slow, env.meta)):
         np.testing.assert_array_equal(got, built)
     good, flight, axes = loaded.descents()
-    damaged = envelope.Envelope(env.fast, env.slow, None, env.meta, env.terminal,
-                                (good[:, :-1].copy(), flight[:, :-1].copy(), axes))
-    path = tmp_path / "damaged.npz"
-    damaged.save(path)
-    with pytest.raises(InputError, match="damaged.npz.*descent table of shape"):
-        envelope.load(path)
+    other_axis = axes.copy()
+    other_axis[1] *= 2.0
+    damaged = [(good[:, :-1].copy(), flight[:, :-1].copy(), axes), (good, flight, other_axis),
+               (good, flight.astype(np.float32), axes)]
+    for k, table in enumerate(damaged):
+        with pytest.raises(ValueError, match="descent table"):
+            envelope.Envelope(env.fast, env.slow, None, env.meta, env.terminal, table)
+        arrays = {name: np.array(a) for name, a in arrayfile.read(file).items()}
+        arrays["descent__good"], arrays["descent__flight"], arrays["descent__axes"] = table
+        arrays["content_hash"] = np.array(envelope._hash_arrays(arrays))
+        path = tmp_path / f"damaged-{k}.npz"
+        with open(path, "wb") as f:
+            arrayfile.write(f, arrays)
+        with pytest.raises(InputError, match=f"damaged-{k}.npz.*descent table"):
+            envelope.load(path)
