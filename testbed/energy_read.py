@@ -1,5 +1,6 @@
 """Readings of the energy-aware slow value (testbed.energy_slow) at any state: the
-march's own step from the stored level below, its plan and worst wind. Kept apart from
+march's own step from the stored level below (its descents interpolated from the
+envelope's table, testbed.descent_table), its plan and worst wind. Kept apart from
 the march so that the controller's choices can change without changing the envelope's
 cache key."""
 

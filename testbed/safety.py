@@ -532,7 +532,10 @@ def _decide_energy(state, nominal_alpha, nominal_bank, attitude, wx, wy, thresho
                    fast_sign, present, held):
     """SafetyController.decide with the lead on an energy-aware envelope, in one compiled
     call instead of five to seven (each costing about 5 us of numba's dispatch over the
-    envelope's arrays): the same readings, tests and order as its Python path. attitude:
+    envelope's arrays): the rule of decide's Python path (the other envelopes'), with the
+    energy-aware readings' economies: the "above the threshold?" readings stop once they
+    prove it, and the predicted state is read in full first while the controller flies
+    (it most often flies on; the test there then reads no more). attitude:
     (alpha, bank, alpha rate, bank rate) rad, rad/s; present and held: (work, plan) buffers of
     the present and look-ahead readings; work and plan the Policy's (the predicted
     state's). known_margin: the present margin when margin_known (worst_wind's evaluation
