@@ -432,6 +432,10 @@ class SafetyController:
                 raise ValueError(f"{name} ({value}) must be finite and >= 0")
         self.margin, self.hysteresis, self.lead_s = float(margin), float(hysteresis), float(lead_s)
         self.look_ahead_s = float(look_ahead_s)
+        # the look-ahead's RK4 steps (0: off) and their length (s), fixed with look_ahead_s
+        self._look_steps = (max(1, math.ceil(self.look_ahead_s / LOOK_AHEAD_STEP_S - 1e-9))
+                            if self.look_ahead_s > 0.0 else 0)
+        self._look_dt_s = self.look_ahead_s / max(self._look_steps, 1)
         self.policy = Policy(envelope, problem, source)
         self._envelope, self._source = envelope, source
         # an energy-aware envelope's decisions with the lead are one compiled call
@@ -465,11 +469,10 @@ class SafetyController:
             a = self._attitude
             a[0], a[1] = attitude[0], attitude[1]
             a[2], a[3] = (attitude[2], attitude[3]) if len(attitude) > 2 else (0.0, 0.0)
-            steps = max(1, math.ceil(self.look_ahead_s / LOOK_AHEAD_STEP_S - 1e-9)) if self.look_ahead_s > 0.0 else 0
             alpha, bank, clear, margin = _decide_energy(
                 s, float(nominal_alpha_rad), float(nominal_bank_rad), a, float(wind_fps[0]), float(wind_fps[1]),
                 threshold, self.intervening, margin is not None, 0.0 if margin is None else margin, self.lead_s,
-                self._loop, steps, self.look_ahead_s / max(steps, 1), p._fast_vf, p._fast.params, p._pm, p._maps,
+                self._loop, self._look_steps, self._look_dt_s, p._fast_vf, p._fast.params, p._pm, p._maps,
                 p._energy, p._work, p._plan, self._envelope._fast_sign, self._present, self._held)
         elif self.lead_s > 0.0 and attitude is not None:  # the other envelopes: the same rule, call by call
             margin = self._envelope.margin(s, self._source)  # the present margin, logged
@@ -502,10 +505,8 @@ class SafetyController:
         """Whether the margin is above threshold where the nominal command held for
         look_ahead_s from state takes the point mass (False off the grids, below the runway
         among them)."""
-        steps = max(1, math.ceil(self.look_ahead_s / LOOK_AHEAD_STEP_S - 1e-9))
-        for _ in range(steps):
-            state = rk4_step(self.policy._pm, state, alpha_rad, bank_rad, wind_fps[0], wind_fps[1],
-                             self.look_ahead_s / steps)
+        for _ in range(self._look_steps):
+            state = rk4_step(self.policy._pm, state, alpha_rad, bank_rad, wind_fps[0], wind_fps[1], self._look_dt_s)
         return self._envelope.margin_exceeds(state, threshold, self._source)
 
     def worst_wind(self, state6):
