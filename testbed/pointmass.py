@@ -174,12 +174,27 @@ def rhs_batch(p, states, controls, winds):
 
 @nb.njit(cache=True)
 def rk4_step(p, state, alpha, bank, wx, wy, dt):
-    """One classical Runge-Kutta step of dt seconds with controls and wind held."""
-    k1 = rhs(p, state, alpha, bank, wx, wy)
-    k2 = rhs(p, state + 0.5 * dt * k1, alpha, bank, wx, wy)
-    k3 = rhs(p, state + 0.5 * dt * k2, alpha, bank, wx, wy)
-    k4 = rhs(p, state + dt * k3, alpha, bank, wx, wy)
-    return state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    """One classical Runge-Kutta step of dt seconds with controls and wind held: a new (6,)
+    state. The stages are scalars (x and y do not enter the dynamics), so that the one
+    allocation is the result: the controller's predictions take 12 to 18 steps a decision."""
+    h, V, gamma, psi = state[0], state[3], state[4], state[5]
+    half = 0.5 * dt
+    a1, b1, c1, d1, e1, f1 = derivatives(p, h, V, gamma, psi, alpha, bank, wx, wy)
+    a2, b2, c2, d2, e2, f2 = derivatives(p, h + half * a1, V + half * d1, gamma + half * e1, psi + half * f1,
+                                         alpha, bank, wx, wy)
+    a3, b3, c3, d3, e3, f3 = derivatives(p, h + half * a2, V + half * d2, gamma + half * e2, psi + half * f2,
+                                         alpha, bank, wx, wy)
+    a4, b4, c4, d4, e4, f4 = derivatives(p, h + dt * a3, V + dt * d3, gamma + dt * e3, psi + dt * f3,
+                                         alpha, bank, wx, wy)
+    w = dt / 6.0
+    out = np.empty(6)
+    out[0] = h + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    out[1] = state[1] + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+    out[2] = state[2] + w * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+    out[3] = V + w * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+    out[4] = gamma + w * (e1 + 2.0 * e2 + 2.0 * e3 + e4)
+    out[5] = psi + w * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
+    return out
 
 
 @nb.njit(cache=True)
