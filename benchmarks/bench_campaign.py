@@ -12,7 +12,9 @@ into a fresh folder, and its time runs from the start of flying to the last row:
 includes starting the worker processes (or, with 1 worker, warming up this process),
 opening the rerun recording and writing the store, the MCAP logs and the recording, but
 not the report. Also reported: the whole campaign command's time (the fresh interpreter's
-start, imports and envelope loading included; command_s), the time to the first row (start-up), the campaign
+start, imports and envelope loading included; command_s) and its ratio between 1 and 2
+workers (command_speedup_2_vs_1: start-up work moved before the flying starts shortens the
+timed window, not the command), the time to the first row (start-up), the campaign
 process's own CPU time over the wall time (with 2 workers it shares the 2 cores with
 them: storing rows, the progress bar, the rerun recording), and the machine's
 own two-process speedup, measured between the campaigns of each repeat: a fixed
@@ -147,7 +149,10 @@ def main():
                 # worker also the flying) over the wall time
                 "client_cpu_of_wall_median": statistics.median(t["client_cpu_s"] / t["elapsed_s"] for t in trials)}
     speedup = result["workers_2"]["runs_per_s_median"] / result["workers_1"]["runs_per_s_median"]
-    result.update(speedup_2_vs_1=speedup, scaling_efficiency=speedup / 2,
+    # the whole command's, start-up included: work moved between the flying window and
+    # the start-up changes speedup_2_vs_1 but not this one
+    command_speedup = result["workers_1"]["command_s_median"] / result["workers_2"]["command_s_median"]
+    result.update(speedup_2_vs_1=speedup, scaling_efficiency=speedup / 2, command_speedup_2_vs_1=command_speedup,
                   machine_speedup_2_vs_1=[round(b, 3) for b in baseline],
                   machine_speedup_2_vs_1_median=statistics.median(baseline),
                   load_average_1min_after=os.getloadavg()[0],
