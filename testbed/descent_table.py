@@ -49,19 +49,24 @@ def empty():
     return np.zeros((0, 1, 1, 1), dtype=np.int8), np.zeros((0, 1, 1, 1, 3)), np.zeros(4)
 
 
+def refined_axis(v_step, n_v_axis):
+    """(nodes, step ft/s) of the table's V axis: the slow V axis (n_v_axis nodes v_step ft/s
+    apart) refined SPEED_REFINE times. The one rule build's callers and the table's check
+    (envelope._check_descents) share."""
+    return (n_v_axis - 1) * SPEED_REFINE + 1, v_step / SPEED_REFINE
+
+
 @nb.njit(cache=True)
-def build(pm, levels_ft, v_lo, v_step, n_v_axis, gammas, mus, alpha_lo, alpha_hi, v_min, v_max):
+def build(pm, levels_ft, v_lo, v_step, n_v, fine, gammas, mus, alpha_lo, alpha_hi, v_min, v_max):
     """(good int8 (n_bands, DROP_NODES, n_v, n_c), flight (..., 3): end V ft/s, heading change
     rad (for mu > 0), time s, table axes [V lo ft/s, V step ft/s, n_v, DROP_NODES]) for the
-    bands between consecutive levels_ft (band b from levels_ft[b + 1] down), with the V
-    axis (v_lo, v_step, n_v_axis) refined SPEED_REFINE times. A node at l = SPEED_REFINE i is
-    the axis node i (v_lo + v_step i), and the whole band's drop is the last: there the
-    descent is the march's (to the rounding of the axis's step)."""
+    bands between consecutive levels_ft (band b from levels_ft[b + 1] down), on the slow V
+    axis (v_lo, v_step ft/s) refined to n_v nodes fine ft/s apart (refined_axis). A node at
+    l = SPEED_REFINE i is the axis node i (v_lo + v_step i), and the whole band's drop is
+    the last: there the descent is the march's (to the rounding of the axis's step)."""
     n_b, n_c = levels_ft.shape[0] - 1, gammas.shape[0]
-    n_v = (n_v_axis - 1) * SPEED_REFINE + 1
     good = np.zeros((n_b, DROP_NODES, n_v, n_c), dtype=np.int8)
     flight = np.zeros((n_b, DROP_NODES, n_v, n_c, 3))
-    fine = v_step / SPEED_REFINE
     for b in range(n_b):
         lo, hi = levels_ft[b], levels_ft[b + 1]
         for j in range(DROP_NODES):

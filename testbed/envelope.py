@@ -337,8 +337,9 @@ def build_descents(slow, meta):
     pm, alpha_hi, _sink = flare_limit(meta["flare"])
     lim = meta["limits"]
     gammas, mus = es.controls()
+    n_v, fine = dt.refined_axis(float(slow.grid.spacing[4]), int(slow.grid.shape[4]))
     return dt.build(pm, np.array(slow.metadata["levels_ft"], dtype=np.float64), float(slow.grid.lo[4]),
-                    float(slow.grid.spacing[4]), int(slow.grid.shape[4]), gammas, mus, lim["min_alpha_rad"], alpha_hi,
+                    float(slow.grid.spacing[4]), n_v, fine, gammas, mus, lim["min_alpha_rad"], alpha_hi,
                     lim["min_speed_fps"], lim["max_speed_fps"])
 
 
@@ -349,14 +350,14 @@ def _check_descents(descents, slow):
     shape would be read at the wrong speeds)."""
     from testbed import descent_table as dt, energy_slow as es
     good, flight, axes = descents
-    n_levels, n_v = len(slow.metadata["levels_ft"]), (int(slow.grid.shape[4]) - 1) * dt.SPEED_REFINE + 1
+    n_v, step = dt.refined_axis(float(slow.grid.spacing[4]), int(slow.grid.shape[4]))
+    n_levels = len(slow.metadata["levels_ft"])
     want = (n_levels - 1, dt.DROP_NODES, n_v, len(es.controls()[0]))
     if good.shape != want or flight.shape != want + (3,) or axes.shape != (4,) or good.dtype != np.int8 or \
             flight.dtype != np.float64 or axes.dtype != np.float64:
         raise ValueError(f"descent table of shape {good.shape} {flight.shape} {axes.shape} ({good.dtype}, "
                          f"{flight.dtype}, {axes.dtype}), expected {want} {want + (3,)} (4,) (int8, float64, float64) "
                          "for this slow value")
-    step = float(slow.grid.spacing[4]) / dt.SPEED_REFINE
     if not (axes[0] == float(slow.grid.lo[4]) and abs(axes[1] - step) <= 1e-9 * step and
             (int(axes[2]), int(axes[3])) == (n_v, dt.DROP_NODES)):
         raise ValueError(f"descent table axes {axes.tolist()}, expected [{float(slow.grid.lo[4])}, {step}, {n_v}, "
