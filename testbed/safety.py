@@ -462,32 +462,32 @@ class SafetyController:
         # margin + hysteresis; the controller flies (or goes on flying) unless the margin
         # is above it (NaN, an unknown value, is not trusted)
         threshold = self.margin + (self.hysteresis if self.intervening else 0.0)
-        if self.lead_s > 0.0 and attitude is not None and self._present is not None:
+        lead, a = self.lead_s > 0.0 and attitude is not None, self._attitude
+        if lead:  # (alpha, bank, alpha rate, bank rate), the rates 0 where left out
+            a[0], a[1] = attitude[0], attitude[1]
+            a[2], a[3] = (attitude[2], attitude[3]) if len(attitude) > 2 else (0.0, 0.0)
+        if lead and self._present is not None:
             margin = self.policy.evaluated_margin(s)  # the present margin, if worst_wind has just read it
             p = self.policy
             p.forget()  # the kernel uses its buffers: no evaluation of them is kept, even if it raises
-            a = self._attitude
-            a[0], a[1] = attitude[0], attitude[1]
-            a[2], a[3] = (attitude[2], attitude[3]) if len(attitude) > 2 else (0.0, 0.0)
             alpha, bank, clear, margin = _decide_energy(
                 s, float(nominal_alpha_rad), float(nominal_bank_rad), a, float(wind_fps[0]), float(wind_fps[1]),
                 threshold, self.intervening, margin is not None, 0.0 if margin is None else margin, self.lead_s,
                 self._loop, self._look_steps, self._look_dt_s, p._fast_vf, p._fast.params, p._pm, p._maps,
                 p._energy, p._work, p._plan, self._envelope._fast_sign, self._present, self._held)
-        elif self.lead_s > 0.0 and attitude is not None:  # the other envelopes: the same rule, call by call
+        elif lead:  # the other envelopes: the same rule, call by call
             margin = self._envelope.margin(s, self._source)  # the present margin, logged
-            rates = (attitude[2], attitude[3]) if len(attitude) > 2 else (0.0, 0.0)
-            ahead = predict(self.policy._pm, s, attitude[0], rates[0], attitude[1], rates[1], attitude[0], attitude[1],
-                            wind_fps[0], wind_fps[1], self.lead_s, self._loop)
+            ahead = predict(self.policy._pm, s, a[0], a[2], a[1], a[3], a[0], a[1], wind_fps[0], wind_fps[1],
+                            self.lead_s, self._loop)
             # every test below only asks "above the threshold?", and runs only where the
             # ones before it passed: the margin at the predicted state, then the look-ahead
             # (it can only lower the margin); the command is evaluated only if it flies
-            clear = (margin > threshold and self.policy.margin_exceeds(ahead, threshold, attitude[1])
+            clear = (margin > threshold and self.policy.margin_exceeds(ahead, threshold, a[1])
                      and (self.look_ahead_s <= 0.0
                           or self._nominal_clear(ahead, nominal_alpha_rad, nominal_bank_rad, wind_fps, threshold)))
             if not clear:
                 # predicted below the runway: no plan there, fly the present's
-                alpha, bank, _m = self.policy.evaluate(ahead if ahead[0] > 0.0 else s, attitude[1])
+                alpha, bank, _m = self.policy.evaluate(ahead if ahead[0] > 0.0 else s, a[1])
         else:
             alpha, bank, margin = self.policy.evaluate(s)
             clear = margin > threshold
