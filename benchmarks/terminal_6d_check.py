@@ -23,6 +23,14 @@ quickstart-gamma-state.toml's, against that envelope's 6-D value:
     NUMBA_NUM_THREADS=1 python benchmarks/terminal_6d_check.py --decomposition scenarios/quickstart.toml \
         --sixd scenarios/quickstart-gamma-state.toml --min-height-ft 118 --x-min-ft -9000
 
+scenarios/quickstart-6d.toml carries the terminal march (gamma a state) up to the domain's
+ceiling, on a gamma axis from -25 deg: its value is 6-D over the whole domain, and checks
+the shipped decomposition everywhere above its terminal top (the starts' box among them):
+
+    NUMBA_NUM_THREADS=1 python benchmarks/terminal_6d_check.py --decomposition scenarios/quickstart.toml \
+        --sixd scenarios/quickstart-6d.toml --min-height-ft 118 --x-min-ft -16000 \
+        --box y_ft=-3000,3000 --box gamma_deg=-20,-1 --box heading_deg=-30,30 --box speed_kt=150,250
+
 Prints one JSON object as its last line.
 """
 
@@ -62,6 +70,30 @@ def draw(rng, n, box, bottom_ft, top_ft):
     return rng.uniform(lo, hi, size=(n, 6))
 
 
+def box_range(text):
+    """(key, (lo, hi)) of a --box KEY=LO,HI argument."""
+    key, _, bounds = text.partition("=")
+    try:
+        lo, hi = (float(b) for b in bounds.split(","))
+    except ValueError:
+        raise SystemExit(f"--box {text}: expected KEY=LO,HI with two numbers") from None
+    if key not in BOX or not lo < hi:
+        raise SystemExit(f"--box {text}: expected KEY one of {', '.join(BOX)} and LO < HI")
+    return key, (lo, hi)
+
+
+def medians(states, m_dec, m_six):
+    """Where a class lies: the medians of its states (h ft, x ft, |y| ft, V kt, gamma deg,
+    |psi| deg) and of both margins; None for an empty class."""
+    if not len(states):
+        return None
+    columns = (states[:, 0], states[:, 1], np.abs(states[:, 2]), states[:, 3] / FPS_PER_KT, np.degrees(states[:, 4]),
+               np.degrees(np.abs(states[:, 5])), m_dec, m_six)
+    names = ("h_ft", "x_ft", "abs_y_ft", "speed_kt", "gamma_deg", "abs_heading_deg", "decomposition_margin",
+             "sixd_margin")
+    return {name: round(float(np.median(c)), 3) for name, c in zip(names, columns)}
+
+
 def landings(states, policies, limits):
     """For each state, whether the point mass lands within every limit flown by each
     policy (problem, Policy) against that policy's worst-case wind: (n, len(policies)) bool."""
@@ -82,19 +114,25 @@ def main():
     parser.add_argument("--flights", type=int, default=150, help="states of each class flown (at most)")
     parser.add_argument("--seed", type=int, default=3)
     parser.add_argument("--min-height-ft", type=float, default=5.0, help="the lowest height drawn (ft)")
+    parser.add_argument("--max-height-ft", type=float, default=None,
+                        help="the highest height drawn (ft; default and at most: 5 ft below the terminal top)")
     parser.add_argument("--x-min-ft", type=float, default=BOX["x_ft"][0], help="the farthest x drawn (ft)")
+    parser.add_argument("--box", action="append", default=[], metavar="KEY=LO,HI",
+                        help=f"another range of the draw box, KEY one of {', '.join(BOX)} (repeatable)")
     args = parser.parse_args()
     dec_problem, dec = load(args.decomposition)
     six_problem, six = load(args.sixd)
     if six.terminal is None:
         raise SystemExit(f"{args.sixd}: its envelope has no terminal march ([envelope] gamma_state_below_ft)")
     top_ft = float(six.terminal.metadata["levels_ft"][-1])
-    if not args.min_height_ft < top_ft - 5.0:
-        raise SystemExit(f"--min-height-ft {args.min_height_ft} is not below {args.sixd}'s terminal top less 5 ft "
-                         f"({top_ft - 5.0:.0f} ft)")
     box = dict(BOX, x_ft=(args.x_min_ft, BOX["x_ft"][1]))
+    box.update(box_range(text) for text in args.box)  # --box x_ft=... overrides --x-min-ft
+    high_ft = top_ft if args.max_height_ft is None else min(args.max_height_ft + 5.0, top_ft)
+    if not args.min_height_ft < high_ft - 5.0:
+        raise SystemExit(f"--min-height-ft {args.min_height_ft} is not below the highest height drawn "
+                         f"({high_ft - 5.0:.0f} ft: {args.sixd}'s terminal top less 5 ft, or --max-height-ft)")
     rng = np.random.default_rng(args.seed)
-    states = draw(rng, args.states, box, args.min_height_ft, top_ft)
+    states = draw(rng, args.states, box, args.min_height_ft, high_ft)
     t0 = time.perf_counter()
     m_dec = dec.margin(states)
     m_six = energy_read.reads(states, *envelope.energy_read_args(six))
@@ -118,7 +156,8 @@ def main():
             "landed_with_decomposition_command": int(landed[:, 0].sum()),
             "landed_with_6d_command": int(landed[:, 1].sum()), "landed_with_either": int(either.sum()),
             "flown_with_decomposition_fast_margin_at_most_0": int((parts[:, 0] <= 0.0).sum()),
-            "flown_with_decomposition_slow_margin_at_most_0": int((parts[:, 1] <= 0.0).sum())}
+            "flown_with_decomposition_slow_margin_at_most_0": int((parts[:, 1] <= 0.0).sum()),
+            "medians": medians(states[idx], m_dec[idx], m_six[idx])}
         print(f"{name:>20}: {entry['states']:5d} states; of {entry['flown']} flown, landed by the decomposition's "
               f"command {entry['landed_with_decomposition_command']}, by the 6-D value's "
               f"{entry['landed_with_6d_command']}, by either {entry['landed_with_either']}; the decomposition's "
@@ -127,7 +166,7 @@ def main():
     said_inside = in_dec | in_six
     print(json.dumps({
         "benchmark": "terminal_6d_check", "decomposition": args.decomposition, "sixd": args.sixd,
-        "terminal_top_ft": top_ft, "min_height_ft": args.min_height_ft, "box": box, "seed": args.seed, "states_drawn": args.states,
+        "terminal_top_ft": top_ft, "min_height_ft": args.min_height_ft, "max_height_ft": high_ft - 5.0, "box": box, "seed": args.seed, "states_drawn": args.states,
         "states_on_both_grids": int(len(states)),
         "agree": round(float(np.mean(in_dec == in_six)), 4),
         "agree_where_either_says_inside": (round(float(np.mean((in_dec == in_six)[said_inside])), 4)

@@ -26,9 +26,12 @@ enters the envelope's margin). The 4-D band just above the top reads the termina
 at its own held gamma (the 4-D model arrives with it); the 4-D value stored at the top is
 the best gamma's (min over the gamma nodes), for the pictures. Above that band the 4-D
 march switches gamma for free as before.
-Gamma axis: GAMMA_LO_DEG to GAMMA_HI_DEG (uniform); a reading steeper than the axis is
-outside (it cannot pull up in time, by the march's own standard), shallower is read at
-the axis end.
+Gamma axis: from the scenario's [envelope] gamma_state_min_deg (-11.5 deg by default)
+to GAMMA_HI_DEG, uniform in GAMMA_STEP_DEG; a reading steeper than the axis is outside (it
+cannot pull up in time, by the march's own standard), shallower is read at the axis end.
+The default axis serves a terminal march near the ground; a march carried up to where the
+glide is steeper (a 6-D value over the whole domain, scenarios/quickstart-6d.toml) needs
+the axis down to the steep glides it flies.
 """
 
 import math
@@ -42,13 +45,14 @@ from testbed.rlv_systems import _grid_index, _periodic_cell
 
 GAMMA_GAIN_PER_S = 1.0  # k of the controller's flight-path law (testbed.safety flies the same)
 SUBSTEPS = 8  # midpoint steps per band: gamma moves at up to k (gamma_c - gamma) per second
-GAMMA_LO_DEG, GAMMA_HI_DEG, GAMMA_STEP_DEG = -11.5, -1.0, 1.5  # the gamma axis (deg), -10 and -1 on nodes
+GAMMA_HI_DEG, GAMMA_STEP_DEG = -1.0, 1.5  # the gamma axis's top and step (deg): -10 and -1 on nodes
 
 
-def gamma_axis():
-    """(lo rad, step rad, n) of the terminal march's gamma axis."""
-    n = int(round((GAMMA_HI_DEG - GAMMA_LO_DEG) / GAMMA_STEP_DEG)) + 1
-    return math.radians(GAMMA_LO_DEG), math.radians(GAMMA_STEP_DEG), n
+def gamma_axis(lo_deg):
+    """(lo rad, step rad, n) of the terminal march's gamma axis from lo_deg (deg, a whole
+    number of GAMMA_STEP_DEG below GAMMA_HI_DEG: testbed.scenario checks it) to GAMMA_HI_DEG."""
+    n = int(round((GAMMA_HI_DEG - lo_deg) / GAMMA_STEP_DEG)) + 1
+    return math.radians(GAMMA_HI_DEG - GAMMA_STEP_DEG * (n - 1)), math.radians(GAMMA_STEP_DEG), n
 
 
 @nb.njit(cache=True)

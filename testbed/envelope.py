@@ -1021,7 +1021,7 @@ def _terminal_march(problem, grid5, value4, xs, ys, psis, axes, constraint3, v_n
     from testbed import energy_terminal as et
     d, t = problem.domain, problem.touchdown
     pm = problem.point_mass()
-    g_lo, g_step, n_g = et.gamma_axis()
+    g_lo, g_step, n_g = et.gamma_axis(problem.spec["gamma_state_min_deg"])
     g_nodes = g_lo + g_step * np.arange(n_g)
     axes5 = np.concatenate([axes, [g_lo, g_step, n_g]])
     gammas, mus = es.controls()

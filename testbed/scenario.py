@@ -118,7 +118,8 @@ SCHEMA = {
         "flare_hold_s": _f(8.0, 0.0, 120.0, "reach-avoid slow problem: besides quasi-steady glides, a descending (V, gamma) of the fast safe set is a pseudo-control where it reaches the ground within this time (a flare is held for seconds, not for the slow time scale)"),
         "flare_min_sink_fps": _f(8.0, 0.0, 100.0, "reach-avoid slow problem: the flare pseudo-controls sink at least this fast (a floating flare at gamma near 0 is left out: conservative, and it keeps the slow march's numerical dissipation, which grows with the fastest ground speed per foot of descent, in check)"),
         "slow_speed_axis": Key("bool", None, (), "reach-avoid slow problem: carry the airspeed V as a state of the slow problem (testbed.energy_slow: (x, y, psi, V) marched in height, flight-path and bank pseudo-controls, the drag evolving V), so that the slow value accounts for the energy the distance to go can dissipate; false: V is a free pseudo-control (the quasi-steady glides and flare pairs). Default: true with formulation 'reach-avoid', false with 'paper' (its SUPMIN slow problem has no V axis)"),
-        "gamma_state_below_ft": _f(None, 0.0, 2000.0, "energy-aware slow problem (slow_speed_axis): below this height the flight-path angle is a state of the march too (testbed.energy_terminal: (x, y, psi, V, gamma), target gamma flown by the controller's law), so the plan pulls up in the time the vehicle needs instead of switching gamma for free at each band top; 0 = off. Default: " f"{ENERGY_GAMMA_STATE_BELOW_FT:g} with the energy-aware slow problem (slow_speed_axis and reach-avoid), else 0"),
+        "gamma_state_below_ft": _f(None, 0.0, 60000.0, "energy-aware slow problem (slow_speed_axis): below this height the flight-path angle is a state of the march too (testbed.energy_terminal: (x, y, psi, V, gamma), target gamma flown by the controller's law), so the plan pulls up in the time the vehicle needs instead of switching gamma for free at each band top; at or above [flight_domain] max_altitude_ft the whole value is 6-D (scenarios/quickstart-6d.toml; each such band costs about as many gamma nodes times a 4-D band); 0 = off. Default: " f"{ENERGY_GAMMA_STATE_BELOW_FT:g} with the energy-aware slow problem (slow_speed_axis and reach-avoid), else 0"),
+        "gamma_state_min_deg": _f(-11.5, -60.0, -10.0, "the terminal march's gamma axis (gamma_state_below_ft) runs from this flight-path angle up to testbed.energy_terminal's top (-1 deg) in its steps (1.5 deg), so it must be a whole number of steps below the top; a state steeper than the axis is outside. The default serves a march near the ground; one carried up to the steep glides needs them on the axis (scenarios/quickstart-6d.toml)"),
         "long_margin_ft": _f(None, 0.0, 10000.0, "reach-avoid: the envelope's touchdown target ends this far short of the box's far end (x from -[touchdown] half_length_ft to half_length_ft - long_margin_ft), while every landing is still judged on the whole box: the vehicle floats longer than the point-mass plan (JSBSim's attitude lag), so the certified touchdowns keep room for it. Default: " f"{ENERGY_LONG_MARGIN_FT:g} with the energy-aware slow problem (slow_speed_axis and reach-avoid), else 0"),
         "heading_margin_deg": _f(None, 0.0, 180.0, "reach-avoid: the envelope's touchdown target asks for a heading within [touchdown] max_heading_deg - heading_margin_deg, while every landing is still judged on max_heading_deg: the inner loop rolls out of the last turn after the plan's wings-level height and the heading moves on, so the certified touchdowns keep room for it. Default: " f"{ENERGY_HEADING_MARGIN_DEG:g} with the energy-aware slow problem (slow_speed_axis and reach-avoid), else 0"),
         "wings_level_below_ft": _f(40.0, 0.0, 2000.0, "energy-aware slow problem (slow_speed_axis): a band of the march that ends below this height is flown wings level: wing-tip clearance (a tip is below the gear beyond about 36 deg of bank), and the inner loop needs about 1.2 s to roll out of 60 deg, 20 to 35 ft on the final"),
@@ -233,6 +234,17 @@ def _fill_dependent_defaults(out):
                               (e, "heading_margin_deg", ENERGY_HEADING_MARGIN_DEG)):
         if table[key] is None:
             table[key] = value if energy else 0.0
+
+
+def _check_gamma_axis(path, lo_deg):
+    """[envelope] gamma_state_min_deg must put the terminal march's gamma axis on its steps."""
+    from testbed.energy_terminal import GAMMA_HI_DEG, GAMMA_STEP_DEG  # the axis's top and step (deg)
+    steps = (GAMMA_HI_DEG - lo_deg) / GAMMA_STEP_DEG
+    if abs(steps - round(steps)) > 1e-9:
+        raise InputError(f"{path}: [envelope] gamma_state_min_deg = {lo_deg:g}: expected a whole number of "
+                         f"{GAMMA_STEP_DEG:g} deg steps below {GAMMA_HI_DEG:g} deg (the terminal march's gamma axis), "
+                         f"e.g. {GAMMA_HI_DEG - GAMMA_STEP_DEG * math.ceil(steps):g} or "
+                         f"{GAMMA_HI_DEG - GAMMA_STEP_DEG * math.floor(steps):g}")
 
 
 def schema_text():
@@ -431,6 +443,7 @@ def load(path):
         raise InputError(f"{path}: [envelope] slow_speed_axis = true: the energy-aware slow problem is a "
                          f"reach-avoid march; expected false with formulation {e['formulation']!r} "
                          "(its default there)")
+    _check_gamma_axis(path, e["gamma_state_min_deg"])
     if e["gamma_state_below_ft"] > 0.0 and not (e["slow_speed_axis"] and e["formulation"] == "reach-avoid"):
         raise InputError(f"{path}: [envelope] gamma_state_below_ft = {e['gamma_state_below_ft']:g}: the terminal "
                          "march extends the energy-aware slow problem; expected slow_speed_axis = true and "

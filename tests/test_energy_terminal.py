@@ -22,6 +22,15 @@ def problem(tmp_path_factory):
     return envelope.Problem.from_scenario(scenario.load(path))
 
 
+@pytest.mark.parametrize("lo_deg, nodes", [(-11.5, 8), (-25.0, 17), (-10.0, 7)])
+def test_the_gamma_axis_runs_from_the_scenarios_angle_to_its_top_with_minus_10_on_a_node(lo_deg, nodes):
+    lo, step, n = et.gamma_axis(lo_deg)
+    axis_deg = np.degrees(lo + step * np.arange(n))
+    assert n == nodes
+    np.testing.assert_allclose(axis_deg[[0, -1]], [lo_deg, et.GAMMA_HI_DEG], atol=1e-12)
+    assert np.min(np.abs(axis_deg + 10.0)) < 1e-12
+
+
 def _fly_in_time(pm, h0, v0, gamma0, gamma_c, mu, ds, alpha_range, dt=0.002):
     """The point mass (pointmass.rk4_step) flown down ds ft with the controller's law
     (testbed.safety: lift (V k (gamma_c - gamma) + g cos gamma) / cos mu, alpha through
@@ -172,3 +181,49 @@ def _everywhere_inside_fast_value(problem):
     d = problem.domain
     grid = reach.Grid([0.0, d.min_speed_fps, -0.6], [4000.0, d.max_speed_fps, 0.3], (4, 4, 4))
     return reach.ValueFunction(grid, -np.ones(grid.shape), dict(set="V <= 0"))
+
+
+# A low domain whose every band has gamma a state ([envelope] gamma_state_below_ft at its
+# ceiling), on a gamma axis from -16 deg: the configuration of scenarios/quickstart-6d.toml
+# (the whole value 6-D), on grids small enough for a test
+WHOLE_6D = """\
+name = "whole-6d"
+[flight_domain]
+max_altitude_ft = 600.0
+min_x_ft = -6000.0
+max_x_ft = 2000.0
+max_abs_y_ft = 3000.0
+[envelope]
+slow_speed_axis = true
+gamma_state_below_ft = 600.0
+gamma_state_min_deg = -16.0
+wings_level_below_ft = 20.0
+long_margin_ft = 0.0
+heading_margin_deg = 0.0
+fast_grid = [13, 13, 13]
+slow_grid = [9, 25, 19, 36]
+position_stretch_ft = 200.0
+"""
+
+
+def test_a_march_with_gamma_a_state_up_to_the_ceiling_is_6d_on_the_scenarios_axis(tmp_path):
+    """Every stored level is a terminal (6-D) level, on the axis the scenario asks for; the
+    value is not empty (a final 50 ft up, 900 ft short, reads inside), and a glide steeper than the
+    axis reads outside, while the same state on the axis's steepest node does not."""
+    from testbed import energy_read, envelope, scenario
+    path = tmp_path / "whole.toml"
+    path.write_text(WHOLE_6D)
+    problem = envelope.Problem.from_scenario(scenario.load(path))
+    env, _file, _loaded = envelope.compute_or_load(problem, tmp_path / "cache", progress=lambda _m: None)
+    term = env.terminal
+    assert term.metadata["levels_ft"] == env.slow.metadata["levels_ft"][-len(term.metadata["levels_ft"]):]
+    assert term.metadata["levels_ft"][-1] == pytest.approx(600.0)
+    assert tuple(term.metadata["gamma_axis_rad"]) == et.gamma_axis(-16.0) and term.values.shape[-1] == 11
+    args = envelope.energy_read_args(env)
+
+    def reading(h, x, v_kt, gamma_deg):
+        state = np.array([[h, x, 0.0, v_kt * FPS_PER_KT, math.radians(gamma_deg), 0.0]])
+        return energy_read.reads(state, *args)[0]  # -value: positive inside
+    assert reading(50.0, -900.0, 190.0, -3.0) > 0.0  # measured 0.094 (this grid holds 0.02 % of the domain)
+    assert reading(500.0, -3000.0, 200.0, -16.0) > -es.OUTSIDE  # the default axis ends at -11.5 deg
+    assert reading(500.0, -3000.0, 200.0, -17.0) <= -es.OUTSIDE

@@ -98,6 +98,11 @@ def test_units_are_converted_once(tmp_path):
      r"\[envelope\] gamma_state_below_ft = 160: .*slow_speed_axis = true"),
     ("[envelope]\nformulation = 'paper'\ngamma_state_below_ft = 160.0\n",
      r"\[envelope\] gamma_state_below_ft = 160: .*slow_speed_axis = true"),
+    ("[envelope]\ngamma_state_min_deg = -12.0\n",
+     r"\[envelope\] gamma_state_min_deg = -12: expected a whole number of 1\.5 deg steps below -1 deg .*"
+     r"e\.g\. -13 or -11\.5"),
+    ("[envelope]\ngamma_state_min_deg = -5.5\n",
+     r"\[envelope\] gamma_state_min_deg: expected a value in \[-60, -10\], got -5\.5"),
     ("[envelope]\nformulation = 'paper'\nslow_speed_axis = true\n",
      r"\[envelope\] slow_speed_axis = true: .*expected false with formulation 'paper'"),
     ("[envelope]\nformulation = 'paper'\nlong_margin_ft = 25.0\n",
