@@ -46,6 +46,32 @@ def _state(h, x, v_kt, gamma_deg):
     return np.array([h, x, 0.0, v_kt * FPS_PER_KT, math.radians(gamma_deg), 0.0])
 
 
+def test_the_envelopes_own_command_lands_the_point_mass_from_inside_against_its_worst_wind(small):
+    """Consistency (issue 4's check), on the model the envelope was computed for: from 12
+    starts of the scenario's initial box inside with margin > 0.02, the point mass flown
+    with the envelope's own command (Policy) against its worst-case wind lands within every
+    limit (measured: 40 of 40 of this draw, benchmarks/consistency.py on
+    scenarios/coarse-test-energy.toml, this envelope; the V-free decomposition's
+    counterpart is a known gap, tests/test_envelope.py). The margin along the way is not
+    asserted: on this coarse grid it dips below 0 in 3 of the 12 flights, to -0.020 at
+    worst (measured at stop 29), the value being interpolated between its nodes."""
+    from consistency import outcome
+    from testbed import initial
+    from testbed.safety import Policy, fly_point_mass
+    problem, env, path, _file = small
+    (lo, hi), rng, starts = initial.box(scenario.load(path)), np.random.default_rng(7), []
+    while len(starts) < 12:
+        start = rng.uniform(lo, hi)
+        if env.margin(start) > 0.02:
+            starts.append(start)
+    policy = Policy(env, problem)
+    results = []
+    for start in starts:
+        td, worst = fly_point_mass(policy, problem, start, worst_wind=True)
+        results.append(("no touchdown" if td is None else outcome(problem.touchdown, td), worst))
+    assert [r for r, _worst in results] == ["landed"] * len(starts), results
+
+
 def test_the_runway_level_holds_the_touchdown_speed_band(small):
     problem, env, _path, _file = small
     levels = np.array(env.slow.metadata["levels_ft"])
