@@ -72,7 +72,10 @@ def study(problem, cache_dir, fast_sizes=FAST_SIZES, slow_sizes=SLOW_SIZES, prog
     share, change from the previous size, solve wall seconds (from when it was computed),
     loaded from cache); a size is points per axis or a shape (one count per axis). The fast problem is solved at each size with the
     coarsest slow grid; the slow one at each size on the scenario's fast grid. Envelopes
-    go through the cache like any other, without the 6D check."""
+    go through the cache like any other, without the 6D check. The slow volume is
+    slow_slices.safe_share's, the one `glideback envelope` prints: the energy-aware value
+    (V an axis, h its stored levels) counts a position safe at some node of its V axis."""
+    from testbed import slow_slices  # it builds on this module's volume_fraction
     rows = []
     for name, sizes, axes in (("fast", fast_sizes, FAST_AXES), ("slow", slow_sizes, SLOW_AXES)):
         previous = None
@@ -86,7 +89,8 @@ def study(problem, cache_dir, fast_sizes=FAST_SIZES, slow_sizes=SLOW_SIZES, prog
             progress(f"convergence: {name} problem on {' x '.join(map(str, shape))}")
             env, _path, loaded = envelope.compute_or_load(variant, cache_dir, progress)
             seconds = env.meta["timings"][f"{name}_s"]
-            volume = safe_volume(variant, getattr(env, name), axes)
+            volume = (safe_volume(variant, env.fast, axes) if name == "fast"
+                      else slow_slices.safe_share(env, variant))  # the energy-aware value's too
             rows.append(dict(problem=name, points_per_axis=n if isinstance(n, int) else "", grid=list(getattr(env, name).grid.shape),
                              volume=volume, change=None if previous is None else volume - previous,
                              seconds=seconds, loaded=loaded))

@@ -68,7 +68,16 @@ from testbed.vehicle import load_vehicle
 from testbed.winds import load_profile
 
 FORMAT_VERSION = 2
-_TESTBED_FILES = ("energy_slow.py", "energy_terminal.py", "descent_table.py", "envelope.py", "rlv_systems.py", "constraints.py", "pointmass.py", "aero.py", "atmosphere.py", "winds.py")
+# The testbed modules whose code the envelope's values depend on: envelope.py's project
+# imports, transitively, but for those that cannot change a value (CODE_VERSION_EXEMPT;
+# tests/test_envelope.py checks the two lists cover the imports)
+_TESTBED_FILES = ("energy_slow.py", "energy_terminal.py", "descent_table.py", "envelope.py", "rlv_systems.py",
+                  "constraints.py", "pointmass.py", "aero.py", "atmosphere.py", "winds.py", "queries.py", "stretch.py",
+                  "units.py", "vehicle.py")
+# the file format (arrayfile: a changed format is read or refused by the loader), error
+# messages, and the controller's readings (energy_read: kept apart so that they can change
+# without recomputing every envelope)
+CODE_VERSION_EXEMPT = ("arrayfile.py", "errors.py", "energy_read.py")
 
 
 def code_version():

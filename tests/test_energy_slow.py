@@ -4,6 +4,7 @@ everything, the value realises itself in its own model (benchmarks/
 energy_model_check.py's flight), its pictures read it at the best airspeed
 (testbed.slow_slices), and JSBSim flies it with the safety controller."""
 
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -70,6 +71,37 @@ def test_the_envelopes_own_command_lands_the_point_mass_from_inside_against_its_
         td, worst = fly_point_mass(policy, problem, start, worst_wind=True)
         results.append(("no touchdown" if td is None else outcome(problem.touchdown, td), worst))
     assert [r for r, _worst in results] == ["landed"] * len(starts), results
+
+
+def _full_state(h, x, y, v_kt, gamma_deg, psi_deg):
+    return np.array([h, x, y, v_kt * FPS_PER_KT, math.radians(gamma_deg), math.radians(psi_deg)])
+
+
+def test_a_state_seconds_from_a_gentle_touchdown_is_inside_the_default_envelope(small):
+    """Physics sanity (issue 4's checks) on the energy-aware envelope, the default: 40 ft
+    up, sinking 11 ft/s at 190 kt, 1,100 ft short (touchdown in 3.6 s near the threshold)."""
+    assert small[1].inside(_full_state(40.0, -1100.0, 0.0, 190.0, -2.0, 0.0))
+
+
+@pytest.mark.parametrize("state, why", [
+    (_full_state(1000.0, -6000.0, 0.0, 140.0, -8.0, 0.0), "below 150 kt (off the V axis: the margin is NaN)"),
+    (_full_state(300.0, -8000.0, 0.0, 200.0, -5.0, 180.0), "low, far out and heading away"),
+    (_full_state(500.0, -11500.0, 0.0, 200.0, -5.0, 0.0), "too low to glide 11,500 ft (L/D about 6)"),
+    (_full_state(40.0, -1200.0, 0.0, 190.0, -25.0, 0.0), "40 ft up diving at 25 deg: no room to flare"),
+])
+def test_states_that_cannot_land_are_outside_the_default_envelope(small, state, why):
+    env = small[1]
+    assert not env.inside(state) and not env.margin(state) > 0.0, why
+
+
+def test_a_larger_wind_bound_shrinks_the_default_envelope(small):
+    """The energy-aware slow value with the wind bound at 4 sigma instead of 2: fewer
+    inside nodes, and (almost) none that the 2 sigma bound leaves outside."""
+    problem, env, _path, _file = small
+    windy = envelope.compute(dataclasses.replace(problem, wind_bound_sigmas=4.0), progress=lambda _m: None)
+    basin, windy_basin = env.slow.values <= 0.0, windy.slow.values <= 0.0
+    assert 0 < windy_basin.sum() < basin.sum()  # measured: 512 of 6,972 inside nodes left
+    assert np.mean(windy_basin & ~basin) < 1e-3
 
 
 def test_the_runway_level_holds_the_touchdown_speed_band(small):
@@ -761,3 +793,19 @@ def test_an_envelope_file_keeps_its_descent_table_and_a_damaged_one_is_refused(s
             arrayfile.write(f, arrays)
         with pytest.raises(InputError, match=f"damaged-{k}.npz.*descent table"):
             envelope.load(path)
+
+
+def test_the_convergence_study_measures_the_energy_aware_slow_value(small):
+    """`glideback envelope --convergence` on the default (energy-aware) envelope: its slow
+    value has a V axis and stored height levels, so the slow rows take the volume that
+    `glideback envelope` prints (slow_slices.safe_share), which safe_volume's 4-D weights
+    cannot (it raised TypeError before stop 29). The size that is the scenario's own grid
+    gives its envelope's share; a finer x-y grid gives another."""
+    from testbed import convergence
+    problem, env, _path, file = small
+    own = tuple(problem.spec["slow_grid"])
+    rows = convergence.study(problem, file.parent, fast_sizes=(), slow_sizes=(own, (13, 25, 19, 48)),
+                             progress=lambda _m: None)  # the fixture's cache: its own grid loads
+    assert [r["problem"] for r in rows] == ["slow", "slow"] and len(rows[0]["grid"]) == 5 and rows[0]["loaded"]
+    assert rows[0]["volume"] == pytest.approx(slow_slices.safe_share(env, problem), abs=1e-12)
+    assert 0.0 < rows[1]["volume"] < 1.0 and rows[1]["change"] == pytest.approx(rows[1]["volume"] - rows[0]["volume"])

@@ -3,6 +3,7 @@ problem, robustness to the wind bound, and the cache (issue 4's checks, on coars
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -132,6 +133,22 @@ scheme = "first_order"
 """
 
 
+def test_the_code_version_covers_every_testbed_module_the_envelope_imports():
+    """envelope.code_version hashes a hand list of files; every testbed module that
+    envelope.py imports, directly or not, is on it or exempt (stop 29 found queries.py,
+    stretch.py, units.py and vehicle.py missing: an edit there reused stale envelopes)."""
+    from testbed.compiled_cache import _imports
+    root = Path(envelope.__file__).resolve().parents[1]
+    seen, todo = set(), [root / "testbed" / "envelope.py"]
+    while todo:
+        for module in _imports(todo.pop(), root)[1]:
+            if module.parent.name == "testbed" and module.name not in seen:
+                seen.add(module.name)
+                todo.append(module)
+    assert seen - set(envelope._TESTBED_FILES) - set(envelope.CODE_VERSION_EXEMPT) == set()
+    assert set(envelope._TESTBED_FILES) <= seen | {"envelope.py"}
+
+
 def test_cache_reuses_only_a_matching_intact_envelope(tmp_path):
     path = tmp_path / "tiny.toml"
     path.write_text(TINY)
@@ -149,6 +166,21 @@ def test_cache_reuses_only_a_matching_intact_envelope(tmp_path):
     changed = envelope.Problem.from_scenario(scenario.load(path))
     _env, file3, loaded = envelope.compute_or_load(changed, cache, progress=messages.append)
     assert not loaded and file3 != file
+
+    # a changed wind table recomputes, whether the file is new or the same file edited
+    default_winds = (Path(envelope.__file__).parent / "data" / "winds_default.csv").read_text().splitlines()
+    winds = tmp_path / "w.csv"
+    winds.write_text("\n".join(default_winds) + "\n")
+    path.write_text(TINY + "[wind]\nprofile = 'w.csv'\n")
+    same_winds = envelope.Problem.from_scenario(scenario.load(path))
+    _env, file5, loaded = envelope.compute_or_load(same_winds, cache, progress=messages.append)
+    assert loaded and file5 == file  # the default table's numbers from another file: the same envelope
+    header, *rows = default_winds
+    winds.write_text("\n".join([header] + [",".join(f"{1.5 * float(v):g}" if k >= 3 else v
+                                                       for k, v in enumerate(row.split(","))) for row in rows]) + "\n")
+    gustier = envelope.Problem.from_scenario(scenario.load(path))  # sigmas 1.5 times the default's
+    _env, file6, loaded = envelope.compute_or_load(gustier, cache, progress=messages.append)
+    assert not loaded and file6 not in (file, file3)
 
     raw = bytearray(file.read_bytes())  # corrupt one byte in the middle of the file
     raw[len(raw) // 2] ^= 0xFF
