@@ -726,13 +726,21 @@ def _dask_fly_locked(scn, env_bytes, env_sha, out_dir, k):
         from testbed import envelope as envelope_mod
         if hashlib.sha256(env_bytes).hexdigest() != env_sha:
             raise ValueError("envelope bytes do not match their SHA-256")
-        env_path = Path(tempfile.gettempdir()) / f"glideback-envelope-{env_sha[:16]}.npz"
-        tmp = env_path.with_name(f"{env_path.name}.{os.getpid()}.part")
-        tmp.write_bytes(env_bytes)
-        tmp.replace(env_path)
-        # checked (the SHA-256 above covers the transfer only: a resumed campaign's
-        # envelope.npz is a file the client has not verified)
-        cached = _DASK_ENVELOPES[env_sha] = (envelope_mod.load(env_path), env_path)
+        # this process's own file (no other process reads it), loaded and checked (the
+        # SHA-256 above covers the transfer only: a resumed campaign's envelope.npz is a
+        # file the client has not verified), then removed: its arrays are mapped or read by
+        # then, and a worker host's temporary folder would otherwise keep every campaign's
+        # envelope (450 MB on quickstart.toml). The runs' logs keep its name as metadata.
+        env_path = Path(tempfile.gettempdir()) / f"glideback-envelope-{env_sha[:16]}-{os.getpid()}.npz"
+        env_path.write_bytes(env_bytes)
+        try:
+            env = envelope_mod.load(env_path)
+        finally:
+            try:
+                env_path.unlink(missing_ok=True)
+            except OSError:  # a platform that cannot remove a mapped file keeps it
+                pass
+        cached = _DASK_ENVELOPES[env_sha] = (env, env_path)
     env, env_path = cached
     Path(out_dir, RUNS_DIR).mkdir(parents=True, exist_ok=True)
     doomed = _test_kill_armed(k, out_dir, os.environ.get(TEST_KILL_ENV))

@@ -11,11 +11,13 @@ straight-in approaches from the box, controller off (this tests the machinery, n
 envelope's verdicts)."""
 
 import contextlib
+import hashlib
 import os
 import signal
 import sqlite3
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import types
@@ -144,6 +146,10 @@ def test_two_processes_and_dask_give_the_serial_rows(setup, cache, monkeypatch):
         run_campaign(path, root / "dask", scheduler=cluster.scheduler_address, report=False, **QUIET)
     assert _flight_rows(root / "dask") == rows
     assert len(list((root / "dask" / "runs").glob("run-*.mcap"))) == RUNS
+    # each worker process wrote the envelope it was sent to the temporary folder, loaded it
+    # and removed it: nothing is left behind on the worker's host
+    sha16 = hashlib.sha256((root / "dask" / "envelope.npz").read_bytes()).hexdigest()[:16]
+    assert not list(Path(tempfile.gettempdir()).glob(f"glideback-envelope-{sha16}*"))
 
 
 def test_pool_workers_are_forked_with_their_modules_and_one_numba_thread(monkeypatch):
