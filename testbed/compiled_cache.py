@@ -58,14 +58,20 @@ def kernel_sources(root):
     """The kernel sources of the project's packages under root (module docstring), sorted."""
     root = Path(root)
     found = {path: _imports(path, root) for package in PROJECT_PACKAGES for path in (root / package).rglob("*.py")}
-    sources = {path for path, (uses_numba, _modules) in found.items() if uses_numba}
-    todo = list(sources)
+    return sorted(reachable([path for path, (uses_numba, _modules) in found.items() if uses_numba],
+                            lambda path: found[path][1]))
+
+
+def reachable(starts, imports_of):
+    """The modules reachable from starts (themselves included) through imports_of(path):
+    the project modules a module imports (_imports' second item, or a subset of it)."""
+    seen, todo = set(starts), list(starts)
     while todo:
-        for module in found[todo.pop()][1]:
-            if module not in sources:
-                sources.add(module)
+        for module in imports_of(todo.pop()):
+            if module not in seen:
+                seen.add(module)
                 todo.append(module)
-    return sorted(sources)
+    return seen
 
 
 def kernel_digest(root):

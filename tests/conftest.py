@@ -1,9 +1,13 @@
 """Shared fixtures: one coarse reach-avoid envelope per test session, over a low
 final-approach domain, so that every test that needs an envelope pays for it once."""
 
+import math
+
+import numpy as np
 import pytest
 
 from testbed import envelope, scenario
+from testbed.units import FPS_PER_KT
 
 COARSE_SCENARIO = """\
 name = "coarse"
@@ -64,6 +68,21 @@ def coarse(tmp_path_factory):
     problem = envelope.Problem.from_scenario(scn)
     env, env_path, _loaded = envelope.compute_or_load(problem, folder / "cache", progress=lambda _m: None)
     return path, scn, problem, env, env_path
+
+
+def state6(h, x, y, v_kt, gamma_deg, psi_deg):
+    """A state (h, x, y, V, gamma, psi) in ft, ft/s and rad from ft, kt and deg."""
+    return np.array([h, x, y, v_kt * FPS_PER_KT, math.radians(gamma_deg), math.radians(psi_deg)])
+
+
+# States no envelope may call inside (issue 4's physics checks), with why: each envelope's
+# tests assert it of its own envelope
+CANNOT_LAND = [
+    (state6(1000.0, -6000.0, 0.0, 140.0, -8.0, 0.0), "below 150 kt"),
+    (state6(300.0, -8000.0, 0.0, 200.0, -5.0, 180.0), "low, far out and heading away"),
+    (state6(500.0, -11500.0, 0.0, 200.0, -5.0, 0.0), "too low to glide 11,500 ft (L/D about 6)"),
+    (state6(40.0, -1200.0, 0.0, 190.0, -25.0, 0.0), "40 ft up diving at 25 deg: no room to flare"),
+]
 
 
 def assert_every_inside_run_landed(rows, margin):

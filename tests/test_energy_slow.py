@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from energy_model_check import fly_model  # noqa: E402
 
-from conftest import COARSE_SCENARIO, assert_every_inside_run_landed  # noqa: E402
+from conftest import CANNOT_LAND, COARSE_SCENARIO, assert_every_inside_run_landed, state6  # noqa: E402
 
 # the coarse test grid (about 25 s single-threaded): smaller slow grids leave it empty, and
 # so does the default wings_level_below_ft of 40 ft on this grid (scenarios/coarse-test-energy.toml);
@@ -73,22 +73,13 @@ def test_the_envelopes_own_command_lands_the_point_mass_from_inside_against_its_
     assert [r for r, _worst in results] == ["landed"] * len(starts), results
 
 
-def _full_state(h, x, y, v_kt, gamma_deg, psi_deg):
-    return np.array([h, x, y, v_kt * FPS_PER_KT, math.radians(gamma_deg), math.radians(psi_deg)])
-
-
 def test_a_state_seconds_from_a_gentle_touchdown_is_inside_the_default_envelope(small):
     """Physics sanity (issue 4's checks) on the energy-aware envelope, the default: 40 ft
     up, sinking 11 ft/s at 190 kt, 1,100 ft short (touchdown in 3.6 s near the threshold)."""
-    assert small[1].inside(_full_state(40.0, -1100.0, 0.0, 190.0, -2.0, 0.0))
+    assert small[1].inside(state6(40.0, -1100.0, 0.0, 190.0, -2.0, 0.0))
 
 
-@pytest.mark.parametrize("state, why", [
-    (_full_state(1000.0, -6000.0, 0.0, 140.0, -8.0, 0.0), "below 150 kt (off the V axis: the margin is NaN)"),
-    (_full_state(300.0, -8000.0, 0.0, 200.0, -5.0, 180.0), "low, far out and heading away"),
-    (_full_state(500.0, -11500.0, 0.0, 200.0, -5.0, 0.0), "too low to glide 11,500 ft (L/D about 6)"),
-    (_full_state(40.0, -1200.0, 0.0, 190.0, -25.0, 0.0), "40 ft up diving at 25 deg: no room to flare"),
-])
+@pytest.mark.parametrize("state, why", CANNOT_LAND)  # below 150 kt: off the V axis, the margin NaN
 def test_states_that_cannot_land_are_outside_the_default_envelope(small, state, why):
     env = small[1]
     assert not env.inside(state) and not env.margin(state) > 0.0, why

@@ -12,12 +12,11 @@ from testbed import envelope, scenario
 from testbed.landing_search import landable
 from testbed.units import FPS_PER_KT
 
+from conftest import CANNOT_LAND, state6
+
 KT = FPS_PER_KT
 DEG = math.radians(1.0)
 
-
-def _state(h, x, y, v_kt, gamma_deg, psi_deg):
-    return np.array([h, x, y, v_kt * KT, gamma_deg * DEG, psi_deg * DEG])
 
 
 def test_the_margin_of_one_state_is_the_margin_of_the_array(coarse):
@@ -58,17 +57,12 @@ def test_a_state_seconds_from_a_gentle_touchdown_is_inside(coarse):
     env = coarse[3]
     # 40 ft up, sinking 11 ft/s at 190 kt: touchdown in 3.6 s, 1,145 ft ahead in calm air,
     # 20 to 65 ft short of that in the bound's head- and tailwinds: inside the +/-100 ft box
-    assert env.inside(_state(40.0, -1100.0, 0.0, 190.0, -2.0, 0.0))
+    assert env.inside(state6(40.0, -1100.0, 0.0, 190.0, -2.0, 0.0))
     # 100 ft further out the worst headwind puts it 120 ft short of the threshold
-    assert not env.inside(_state(40.0, -1200.0, 0.0, 190.0, -2.0, 0.0))
+    assert not env.inside(state6(40.0, -1200.0, 0.0, 190.0, -2.0, 0.0))
 
 
-@pytest.mark.parametrize("state, why", [
-    (_state(1000.0, -6000.0, 0.0, 140.0, -8.0, 0.0), "below the 150 kt stall margin"),
-    (_state(300.0, -8000.0, 0.0, 200.0, -5.0, 180.0), "low, far out and heading away"),
-    (_state(500.0, -11500.0, 0.0, 200.0, -5.0, 0.0), "too low to glide 11,500 ft (L/D about 6)"),
-    (_state(40.0, -1200.0, 0.0, 190.0, -25.0, 0.0), "40 ft up diving at 25 deg: no room to flare"),
-])
+@pytest.mark.parametrize("state, why", CANNOT_LAND)
 def test_states_that_cannot_land_are_outside(coarse, state, why):
     assert not coarse[3].inside(state), why
 
@@ -137,16 +131,13 @@ def test_the_code_version_covers_every_testbed_module_the_envelope_imports():
     """envelope.code_version hashes a hand list of files; every testbed module that
     envelope.py imports, directly or not, is on it or exempt (stop 29 found queries.py,
     stretch.py, units.py and vehicle.py missing: an edit there reused stale envelopes)."""
-    from testbed.compiled_cache import _imports
+    from testbed.compiled_cache import _imports, reachable
     root = Path(envelope.__file__).resolve().parents[1]
-    seen, todo = set(), [root / "testbed" / "envelope.py"]
-    while todo:
-        for module in _imports(todo.pop(), root)[1]:
-            if module.parent.name == "testbed" and module.name not in seen:
-                seen.add(module.name)
-                todo.append(module)
+    found = reachable([root / "testbed" / "envelope.py"],
+                      lambda path: {m for m in _imports(path, root)[1] if m.parent.name == "testbed"})
+    seen = {path.name for path in found}
     assert seen - set(envelope._TESTBED_FILES) - set(envelope.CODE_VERSION_EXEMPT) == set()
-    assert set(envelope._TESTBED_FILES) <= seen | {"envelope.py"}
+    assert set(envelope._TESTBED_FILES) <= seen
 
 
 def test_cache_reuses_only_a_matching_intact_envelope(tmp_path):
@@ -159,7 +150,7 @@ def test_cache_reuses_only_a_matching_intact_envelope(tmp_path):
     assert not loaded and file.exists()
     again, file2, loaded = envelope.compute_or_load(problem, cache, progress=messages.append)
     assert loaded and file2 == file
-    state = _state(300.0, -2000.0, 0.0, 200.0, -6.0, 0.0)
+    state = state6(300.0, -2000.0, 0.0, 200.0, -6.0, 0.0)
     assert again.margin(state) == first.margin(state)
 
     path.write_text(TINY + "[touchdown]\nmax_sink_fps = 15.0\n")  # a changed constraint
