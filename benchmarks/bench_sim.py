@@ -150,8 +150,12 @@ def controller_case(args):
     Envelope.margin(state) and the worst-wind query, each timed call by call over
     --decisions random states inside the flight domain (on the grids) of the scenario's
     envelope (from the cache, $GLIDEBACK_CACHE), after a warm-up; medians in microseconds.
-    On an energy-aware envelope, also its baseline in the same run: the decision and one
-    reading (the present margin) with every descent flown instead of read from the
+    Also the decision without the lead (margin, gradient and command at the present state
+    alone). On a V-free decomposition, also its baseline in the same run: the same
+    decisions with the rule called step by step from Python instead of in one compiled
+    call, timed alternating with the compiled decisions state by state
+    (decision_alternating_us, decision_call_by_call_us). On an energy-aware envelope, also its baseline in the same run: the decision and
+    one reading (the present margin) with every descent flown instead of read from the
     envelope's descent table."""
     from testbed import envelope, scenario
     from testbed.envelope import cache_dir
@@ -169,14 +173,20 @@ def controller_case(args):
         [0.0, d.min_x_ft, -d.max_abs_y_ft, d.min_speed_fps, d.min_gamma_rad, -math.pi],
         [ceiling, d.max_x_ft, d.max_abs_y_ft, d.max_speed_fps, d.max_gamma_rad, math.pi], (args.decisions, 6))
 
-    def per_call_us(call):
-        call(states[0])  # warm-up: numba compilation
-        clock, times = time.perf_counter, []
+    def per_call_us(call, *others):
+        """Median us of call (and of each of others) over the states, the calls alternating
+        state by state so that the machine's drifts fall on all of them alike."""
+        calls = (call,) + others
+        for c in calls:
+            c(states[0])  # warm-up: numba compilation
+        clock, times = time.perf_counter, [[] for _ in calls]
         for s in states:
-            t0 = clock()
-            call(s)
-            times.append(clock() - t0)
-        return statistics.median(times) * 1e6
+            for c, spent in zip(calls, times):
+                t0 = clock()
+                c(s)
+                spent.append(clock() - t0)
+        medians = [statistics.median(spent) * 1e6 for spent in times]
+        return medians[0] if not others else medians
 
     # with the actual attitude (alpha 0.1 rad, wings level) and a calm wind, as the flight
     # loop calls it: with [controller] lead_s > 0 a decision reads the envelope twice, three
@@ -188,6 +198,21 @@ def controller_case(args):
               "decision_us": round(decide_us, 2), "margin_query_us": round(margin_us, 2),
               "worst_wind_us": round(wind_us, 2), "lead_s": controller.lead_s, "decision_target_us": 20.0,
               "numba_threads": nb.get_num_threads(), "statistic": "median"}
+    # the same evaluation without the lead: margin, gradient and command at the present
+    # state alone (what the issue names a decision; the lead's prediction is on top of it)
+    plain = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], 0.0, 0.0)
+    result["decision_without_lead_us"] = round(per_call_us(lambda s: plain.decide(0.0, s, 0.1, 0.0)), 2)
+    if controller._fused:
+        # a V-free decomposition: its baseline in the same run, the same rule call by call
+        # from Python (the 6D envelope's path; stop 29's for every V-free envelope), the
+        # two alternating state by state
+        baseline = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], c["lead_s"],
+                                    c["look_ahead_s"])
+        baseline._fused = False
+        fused, call_by_call = per_call_us(lambda s: controller.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0)),
+                                          lambda s: baseline.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0)))
+        result["decision_alternating_us"] = round(fused, 2)
+        result["decision_call_by_call_us"] = round(call_by_call, 2)
     if controller._present is not None:
         # energy-aware: the same decisions and readings with every descent flown (the
         # readings before the descent table, testbed.descent_table), in this run

@@ -67,8 +67,8 @@ def main():
     policy, outcomes, flown = Policy(env, problem), collections.Counter(), 0
     for start in inside_starts(scn, env, args):
         flown += 1
-        td, _worst = fly_point_mass(policy, problem, start, worst_wind=not args.calm)
-        outcomes["no touchdown" if td is None else outcome(problem.touchdown, td)] += 1
+        td, _worst, end = fly_point_mass(policy, problem, start, worst_wind=not args.calm)
+        outcomes[end.split(":")[0] if end else outcome(problem.touchdown, td)] += 1
     print(json.dumps(dict(scenario=scn.name, starts=flown, wind="calm" if args.calm else "worst-case",
                           landed=outcomes["landed"], outcomes=dict(outcomes))))
 

@@ -37,7 +37,7 @@ _IMPORT = re.compile(r"^[ \t]*(?:import[ \t]+([\w., \t]+)|from[ \t]+([\w.]+)[ \t
                      re.MULTILINE)
 
 
-def _imports(path, root):
+def project_imports(path, root):
     """(whether path imports numba, the project modules under root it imports), from its
     import statements (a regular expression: parsing every file took 0.27 s a process)."""
     uses_numba, modules = False, set()
@@ -57,14 +57,14 @@ def _imports(path, root):
 def kernel_sources(root):
     """The kernel sources of the project's packages under root (module docstring), sorted."""
     root = Path(root)
-    found = {path: _imports(path, root) for package in PROJECT_PACKAGES for path in (root / package).rglob("*.py")}
+    found = {path: project_imports(path, root) for package in PROJECT_PACKAGES for path in (root / package).rglob("*.py")}
     return sorted(reachable([path for path, (uses_numba, _modules) in found.items() if uses_numba],
                             lambda path: found[path][1]))
 
 
 def reachable(starts, imports_of):
     """The modules reachable from starts (themselves included) through imports_of(path):
-    the project modules a module imports (_imports' second item, or a subset of it)."""
+    the project modules a module imports (project_imports' second item, or a subset of it)."""
     seen, todo = set(starts), list(starts)
     while todo:
         for module in imports_of(todo.pop()):

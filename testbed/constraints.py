@@ -69,6 +69,28 @@ class FlightDomain:
     max_alpha_rad: float = 20.0 * RAD_PER_DEG
     max_bank_rad: float = 60.0 * RAD_PER_DEG
 
+    def why_outside(self, state):
+        """Why the state (h, x, y, V, gamma, psi) is outside the flight domain (a reason
+        text: stall, speed, ceiling, x, y or gamma limit), or "" inside; the floor is the
+        touchdown's, not checked here. Checked at every step of a flight: the text is only
+        formatted for a state that is out."""
+        h, x, y, v, gamma, _psi = state
+        if (self.min_speed_fps <= v <= self.max_speed_fps and h <= self.max_altitude_ft
+                and self.min_x_ft <= x <= self.max_x_ft and abs(y) <= self.max_abs_y_ft
+                and self.min_gamma_rad <= gamma <= self.max_gamma_rad):
+            return ""
+        kt, deg = FPS_PER_KT, math.degrees
+        if v < self.min_speed_fps:
+            return f"stall: V = {v / kt:.1f} kt below {self.min_speed_fps / kt:.0f} kt"
+        checks = ((v > self.max_speed_fps, f"V = {v / kt:.1f} kt above {self.max_speed_fps / kt:.0f} kt"),
+                  (h > self.max_altitude_ft, f"h = {h:.0f} ft above {self.max_altitude_ft:.0f} ft"),
+                  (x < self.min_x_ft, f"x = {x:.0f} ft below {self.min_x_ft:.0f} ft"),
+                  (x > self.max_x_ft, f"x = {x:.0f} ft above {self.max_x_ft:.0f} ft"),
+                  (abs(y) > self.max_abs_y_ft, f"|y| = {abs(y):.0f} ft above {self.max_abs_y_ft:.0f} ft"),
+                  (gamma < self.min_gamma_rad, f"gamma = {deg(gamma):.1f} deg below {deg(self.min_gamma_rad):.0f} deg"),
+                  (gamma > self.max_gamma_rad, f"gamma = {deg(gamma):.1f} deg above {deg(self.max_gamma_rad):.0f} deg"))
+        return "left the flight domain: " + next(text for bad, text in checks if bad)
+
     def scales(self):
         """Half-extent of the domain along (h, x, y, V, gamma, psi): the divisors that make
         every term of l dimensionless (ft, ft, ft, ft/s, rad, rad)."""

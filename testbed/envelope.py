@@ -57,6 +57,7 @@ import numpy as np
 import reach
 from reach.specialize import PACKAGE_DIGEST
 from testbed import arrayfile, queries
+from testbed.compiled_cache import project_imports, reachable
 from testbed.constraints import l_fast, l_slow, wrap_angle
 from testbed.errors import InputError
 from testbed.aero import alpha_for_lift_coefficient
@@ -68,24 +69,34 @@ from testbed.vehicle import load_vehicle
 from testbed.winds import load_profile
 
 FORMAT_VERSION = 2
-# The testbed modules whose code the envelope's values depend on: envelope.py's project
-# imports, transitively, but for those that cannot change a value (CODE_VERSION_EXEMPT;
-# tests/test_envelope.py checks the two lists cover the imports)
-_TESTBED_FILES = ("energy_slow.py", "energy_terminal.py", "descent_table.py", "envelope.py", "rlv_systems.py",
-                  "constraints.py", "pointmass.py", "aero.py", "atmosphere.py", "winds.py", "queries.py", "stretch.py",
-                  "units.py", "vehicle.py")
-# the file format (arrayfile: a changed format is read or refused by the loader), error
-# messages, and the controller's readings (energy_read: kept apart so that they can change
-# without recomputing every envelope)
-CODE_VERSION_EXEMPT = ("arrayfile.py", "errors.py", "energy_read.py")
+# The testbed modules whose code the envelope's values depend on are envelope.py's project
+# imports, transitively (value_sources), but for these, which cannot change a value: the
+# file format (arrayfile: a changed format is read or refused by the loader), error
+# messages, the controller's readings (energy_read: kept apart so that they can change
+# without recomputing every envelope), and the import walk itself (compiled_cache)
+CODE_VERSION_EXEMPT = ("arrayfile.py", "errors.py", "energy_read.py", "compiled_cache.py")
 
 
-def code_version():
-    """A digest of the code the envelope depends on (reach and the testbed's physics)."""
+def value_sources(root=None):
+    """The testbed modules (paths, sorted by name) the envelope's values depend on:
+    envelope.py and the testbed modules it imports, transitively, through their import
+    statements (compiled_cache), but for CODE_VERSION_EXEMPT and what only they import.
+    root: the source tree (default this one). Derived, not listed: a hand list missed four
+    modules until stop 29, and an edit there reused stale envelopes."""
+    root = Path(root) if root is not None else Path(__file__).resolve().parents[1]
+    testbed = root / "testbed"
+
+    def imports_of(path):
+        return {m for m in project_imports(path, root)[1] if m.parent == testbed and m.name not in CODE_VERSION_EXEMPT}
+    return sorted(reachable([testbed / "envelope.py"], imports_of), key=lambda path: path.name)
+
+
+def code_version(root=None):
+    """A digest of the code the envelope depends on: reach's (PACKAGE_DIGEST) and the
+    value_sources of the source tree root (default this one), names and contents."""
     h = hashlib.sha256(PACKAGE_DIGEST.encode())
-    here = Path(__file__).resolve().parent
-    for name in _TESTBED_FILES:
-        h.update((here / name).read_bytes())
+    for path in value_sources(root):
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return h.hexdigest()[:16]
 
 
@@ -1144,11 +1155,30 @@ def unresolved_box(problem):
             "[31, 51, 37, 72], 200 ft, 4, 3 and 3 nodes in the box and heading limit it aims for)")
 
 
+def unconverged(envelope):
+    """One warning (str) per value function of the envelope whose run-to-convergence solve
+    gave up at its horizon limit (metadata converged False: [envelope] max_horizon_s):
+    such a value is that horizon's, not the steady reach-avoid set the envelope stands for,
+    and its margins are not to be trusted. [] where every value converged (or was solved
+    to a fixed horizon, the paper's viability problems)."""
+    warnings = []
+    for name in ("fast", "slow", "terminal", "sixd"):
+        vf = getattr(envelope, name)
+        if vf is None or vf.metadata.get("converged") is not False:
+            continue
+        limit = (vf.metadata.get("convergence") or {})
+        warnings.append(f"warning: the {name} value did not converge: it still changed by more than "
+                        f"{limit.get('tolerance', math.nan):g} per {limit.get('window', math.nan):g} s window after "
+                        f"{vf.metadata['horizon']:g} s simulated ([envelope] max_horizon_s); its envelope is not the "
+                        "steady reach-avoid set: raise max_horizon_s (or coarsen convergence_tolerance)")
+    return warnings
+
+
 def compute_or_load(problem, cache_dir, progress=print):
     """The envelope for `problem` from `cache_dir/envelope-<key>.npz` when that file exists,
     is intact and matches; otherwise computed and saved there. A corrupted cache file is
-    reported and replaced. A grid that does not resolve the touchdown box is reported
-    (unresolved_box) either way. Returns (envelope, path, loaded_from_cache)."""
+    reported and replaced. A grid that does not resolve the touchdown box, and a value that
+    did not converge (unresolved_box, unconverged), are reported either way. Returns (envelope, path, loaded_from_cache)."""
     warning = unresolved_box(problem)
     if warning is not None:
         progress(warning)
@@ -1161,6 +1191,8 @@ def compute_or_load(problem, cache_dir, progress=print):
             envelope = load(path)
             if envelope.meta.get("key") == key:
                 progress(f"envelope loaded from {path}")
+                for warning in unconverged(envelope):
+                    progress(warning)
                 return envelope, path, True
             progress(f"{path}: cache key differs; recomputing")
         except InputError as exc:
@@ -1168,4 +1200,6 @@ def compute_or_load(problem, cache_dir, progress=print):
     envelope = compute(problem, progress)
     envelope.save(path)
     progress(f"envelope written to {path}")
+    for warning in unconverged(envelope):
+        progress(warning)
     return envelope, path, False

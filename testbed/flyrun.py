@@ -173,27 +173,6 @@ def _controller(setup_):
     return controller
 
 
-def _out_of_domain(state, domain):
-    """Why the state is outside the flight domain (a reason text), or "" (checked at every
-    guidance step: the text is only formatted for a state that is out)."""
-    h, x, y, v, gamma, _psi = state
-    d = domain
-    if (d.min_speed_fps <= v <= d.max_speed_fps and h <= d.max_altitude_ft and d.min_x_ft <= x <= d.max_x_ft
-            and abs(y) <= d.max_abs_y_ft and d.min_gamma_rad <= gamma <= d.max_gamma_rad):
-        return ""
-    kt, deg = FPS_PER_KT, math.degrees
-    if v < d.min_speed_fps:
-        return f"stall: V = {v / kt:.1f} kt below {d.min_speed_fps / kt:.0f} kt"
-    checks = ((v > d.max_speed_fps, f"V = {v / kt:.1f} kt above {d.max_speed_fps / kt:.0f} kt"),
-              (h > d.max_altitude_ft, f"h = {h:.0f} ft above {d.max_altitude_ft:.0f} ft"),
-              (x < d.min_x_ft, f"x = {x:.0f} ft below {d.min_x_ft:.0f} ft"),
-              (x > d.max_x_ft, f"x = {x:.0f} ft above {d.max_x_ft:.0f} ft"),
-              (abs(y) > d.max_abs_y_ft, f"|y| = {abs(y):.0f} ft above {d.max_abs_y_ft:.0f} ft"),
-              (gamma < d.min_gamma_rad, f"gamma = {deg(gamma):.1f} deg below {deg(d.min_gamma_rad):.0f} deg"),
-              (gamma > d.max_gamma_rad, f"gamma = {deg(gamma):.1f} deg above {deg(d.max_gamma_rad):.0f} deg"))
-    return "left the flight domain: " + next(text for bad, text in checks if bad)
-
-
 def fly_run(scenario, run_index, out_dir, envelope, envelope_path=None, log_mcap=None, log_rerun_record=False,
             log_part_tag=""):
     """Fly run K of the scenario in JSBSim, closed loop; returns one results row (a dict
@@ -331,7 +310,7 @@ def _ended(sim, sample, domain, limits, t_max):
         return _End("error", "non-finite state")
     if state[0] < _BELOW_GROUND_FT:
         return _End("error", f"gear {-state[0]:.1f} ft below the runway without a ground contact")
-    reason = _out_of_domain(state, domain)
+    reason = domain.why_outside(state)
     if reason:
         return _End("failure", reason)
     if sample.t >= t_max:

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from testbed import scenario as scenario_mod
+from testbed.envelope import load, unconverged
 from testbed.slow_slices import slow_margins
 from testbed.store import FILENAME, Store
 from testbed.units import FPS_PER_KT
@@ -113,7 +114,13 @@ def markdown(summary):
     lines = [f"# Campaign `{s['scenario']}`", "",
              f"{s['runs']} of {s['planned_runs']} runs{'' if s['complete'] else ' (incomplete: resume to fly the rest)'}, "
              f"seed {s['seed']}, guidance `{s['guidance']}`, safety controller {'on' if s['controller'] else 'off'}, "
-             f"initial states `{s['initial_distribution']}`, winds `{s['wind_mode']}`, code {s['code_version']}.", "",
+             f"initial states `{s['initial_distribution']}`, winds `{s['wind_mode']}`, code {s['code_version']}.", ""]
+    warnings = s.get("envelope_warnings")
+    if warnings is None:
+        lines += ["No envelope.npz in this folder: whether the envelope's values converged is not checked.", ""]
+    lines += [f"**The envelope is not converged**: {w.removeprefix('warning: ')}." for w in warnings or ()]
+    lines += [""] if warnings else []
+    lines += [
              f"Landed = touchdown with sink <= {lim['max_sink_fps']:g} ft/s, speed {lim['min_speed_kt']:g} to "
              f"{lim['max_speed_kt']:g} kt, |x| <= {lim['half_length_ft']:g} ft, |y| <= {lim['half_width_ft']:g} ft, "
              f"|heading| <= {lim['max_heading_deg']:g} deg, on the main gear only.", "",
@@ -149,13 +156,19 @@ def write_report(out_dir, csv=False, progress=print, envelope=None):
     its store (and results.csv with csv=True). Returns the summary dict. envelope: the
     campaign's envelope (its envelope.npz), if the caller has it loaded (the campaign
     does: loading 430 MB again took about 1 s of the quickstart campaign's 3 s report);
-    else the trajectories plot loads out_dir's envelope.npz."""
+    else out_dir's envelope.npz is loaded. The summary's envelope_warnings are the
+    envelope's values that did not converge (testbed.envelope.unconverged; None without
+    an envelope file)."""
     out_dir = Path(out_dir)
     with Store.open(out_dir / FILENAME) as store:
         rows, campaign = store.rows(), store.campaign()
         if csv:
             progress(f"wrote {store.export_csv(out_dir / 'results.csv')}")
     summary = summarize(rows, campaign)
+    if envelope is None and (out_dir / "envelope.npz").is_file():
+        envelope = load(out_dir / "envelope.npz")  # its arrays mapped, read where the plots need them
+    # a value that did not converge makes every margin of the campaign suspect: said first
+    summary["envelope_warnings"] = None if envelope is None else unconverged(envelope)
     _write_text(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
     _write_text(out_dir / "summary.md", markdown(summary))
     plots = out_dir / "plots"
@@ -300,14 +313,10 @@ def plot_trajectories(path, rows, raw, out_dir, env):
     """Ground tracks over the slow envelope's (x, y) slice at the median start height and
     psi = 0, and height profiles over its (x, h) slice at y = 0, psi = 0; green where the
     run landed, red where not. Only runs with an MCAP log are drawn. env: the campaign's
-    envelope, or None to load out_dir's envelope.npz (no slices if there is none)."""
-    from testbed import envelope as envelope_mod
+    envelope (None: no slices)."""
     d = raw["flight_domain"]
     fig, (a1, a2) = _figure(2)
-    env_path = out_dir / "envelope.npz"
     h_slice = float(np.median([r["h0_ft"] for r in rows])) if rows else 0.5 * d["max_altitude_ft"]
-    if env is None and env_path.is_file():
-        env = envelope_mod.load(env_path)
     if env is not None:
         xs = np.linspace(d["min_x_ft"], d["max_x_ft"], 161)
         ys = np.linspace(-d["max_abs_y_ft"], d["max_abs_y_ft"], 121)

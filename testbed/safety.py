@@ -61,7 +61,10 @@ Envelope.margin_exceeds make the same test of one state), the predicted state is
 full at once while the controller flies (it most often flies on), and the present,
 predicted and look-ahead readings each keep their own plan buffer, so each starts from
 the pseudo-control that was best at its own state one decision before
-(energy_read.read's warm start: the same values and plans, less work).
+(energy_read.read's warm start: the same values and plans, less work). On a V-free
+decomposition the decision with the lead is one compiled call too (_decide_decomposition:
+its "above the threshold?" tests read the margins alone, _decomposition_margins), and the
+worst wind reads the slow gradient without forming the command.
 """
 
 import math
@@ -101,13 +104,13 @@ def _toward_runway_heading(psi):
 
 
 @nb.njit(cache=True)
-def _decomposition(state, fast_vf, slow_vf, fast_params, slow_params, pm, maps, signs, slow_read, work):
-    """(alpha rad, bank rad, margin, fast margin, slow margin) of the combination rule of the
-    module docstring. maps = [s_h, s_x, s_y, s_gamma, c_gamma, fast s_h] (testbed.stretch); signs =
-    [fast, slow] (+1 where the set is V >= 0); slow_read = (by height?, levels_ft, wind
-    altitude_ft, wind bounds, max sink ft/s) for testbed.queries (reach-avoid); work:
-    float64 scratch of at least 43."""
-    xf, gf, xs, gs, uf, us = work[0:3], work[3:6], work[6:10], work[10:14], work[14:16], work[16:19]
+def _decomposition_margins(state, fast_vf, slow_vf, pm, maps, signs, slow_read, alpha_hi, work):
+    """(margin, fast margin, slow margin, flare binds) of the combination rule of the module
+    docstring, without the command: the margin min(m_f, m_s) (NaN off the grids), the
+    fast margin m_f capped by the flare limit on reach-avoid envelopes (its alpha at
+    alpha_hi rad), and whether that limit binds (below both). Arguments as _decomposition's;
+    work receives the fast and slow grid points and gradients."""
+    xf, gf, xs, gs = work[0:3], work[3:6], work[6:10], work[10:14]
     h = stretch(state[0], maps[0], 0.0)
     xf[0], xf[1], xf[2] = stretch(state[0], maps[5], 0.0), state[3], stretch(state[4], maps[3], maps[4])
     vf, on_fast = lookup(fast_vf, xf, gf)
@@ -117,14 +120,37 @@ def _decomposition(state, fast_vf, slow_vf, fast_params, slow_params, pm, maps, 
         xs[0], xs[1], xs[2], xs[3] = h, stretch(state[1], maps[1], 0.0), stretch(state[2], maps[2], 0.0), state[5]
         vs, on_slow = lookup(slow_vf, xs, gs)
     m_f, m_s = signs[0] * vf, signs[1] * vs
-    alpha_lo, alpha_hi = fast_params[4][0], fast_params[4][fast_params[4].shape[0] - 1]
+    flare_binds = False
     if slow_read[0]:  # reach-avoid: the flare limit caps the fast margin
         m_flare = flare_margin(state, pm, alpha_hi, slow_read[4])
         if m_flare < m_f:
             m_f = m_flare
-            if m_flare <= m_s:  # the flare binds: the hardest wings-level pull-up
-                return alpha_hi, 0.0, (min(m_f, m_s) if on_fast and on_slow else np.nan), m_f, m_s
-    margin = min(m_f, m_s) if on_fast and on_slow else np.nan
+            flare_binds = m_flare <= m_s
+    return (min(m_f, m_s) if on_fast and on_slow else np.nan), m_f, m_s, flare_binds
+
+
+@nb.njit(cache=True)
+def _decomposition_worst_wind(state, fast_vf, slow_vf, pm, maps, signs, slow_read, alpha_hi, work, altitude_ft, bounds):
+    """(W_x, W_y) ft/s: _worst_wind against the slow value's x and y costates at the state
+    (_decomposition_margins' gradient, the one _decomposition leaves), without the
+    command; work as _decomposition's."""
+    _decomposition_margins(state, fast_vf, slow_vf, pm, maps, signs, slow_read, alpha_hi, work)
+    return _worst_wind(state[0], work[11], work[12], signs[1], altitude_ft, bounds)
+
+
+@nb.njit(cache=True)
+def _decomposition(state, fast_vf, slow_vf, fast_params, slow_params, pm, maps, signs, slow_read, work):
+    """(alpha rad, bank rad, margin, fast margin, slow margin) of the combination rule of the
+    module docstring. maps = [s_h, s_x, s_y, s_gamma, c_gamma, fast s_h] (testbed.stretch); signs =
+    [fast, slow] (+1 where the set is V >= 0); slow_read = (by height?, levels_ft, wind
+    altitude_ft, wind bounds, max sink ft/s) for testbed.queries (reach-avoid); work:
+    float64 scratch of at least 43."""
+    xf, gf, xs, gs, uf, us = work[0:3], work[3:6], work[6:10], work[10:14], work[14:16], work[16:19]
+    alpha_lo, alpha_hi = fast_params[4][0], fast_params[4][fast_params[4].shape[0] - 1]
+    margin, m_f, m_s, flare_binds = _decomposition_margins(state, fast_vf, slow_vf, pm, maps, signs, slow_read,
+                                                           alpha_hi, work)
+    if flare_binds:  # the hardest wings-level pull-up
+        return alpha_hi, 0.0, margin, m_f, m_s
     _fast_optimal_control(xf, gf, fast_params, uf)
     alpha, mu_max = uf[0], fast_params[0][8]
     if m_f <= m_s:  # the fast margin binds: its exact optimum, on the slow value's turn side
@@ -348,14 +374,16 @@ class Policy:
     def worst_wind(self, state6):
         """(W_x, W_y) ft/s: the wind of the bound at the state's h that most reduces the
         margin, from the slow (decomposition) or 6D value's gradient."""
+        if self.source != "6d" and not self._speed_axis:  # the margins' gradient alone: no command
+            self.forget()  # the work buffer is overwritten
+            alpha_hi = self._fast.params[4][-1]
+            wx, wy = _decomposition_worst_wind(state6, self._fast_vf, self._slow_vf, self._pm, self._maps, self._signs,
+                                               self._slow_read, alpha_hi, self._work, *self._wind)
+            return float(wx), float(wy)
         self._run(state6)  # leaves the clamped grid state and its gradient in the work buffer
-        if self.source != "6d" and self._speed_axis:  # the slow reading's worst corner
+        if self.source != "6d":  # the energy-aware slow reading's worst corner
             return float(self._plan[2]), float(self._plan[3])
-        if self.source == "6d":
-            p, sign = self._work[6:12], self._consts[0]
-        else:
-            p, sign = self._work[10:14], self._signs[1]
-        return _worst_wind(float(state6[0]), p[1], p[2], sign, *self._wind)
+        return _worst_wind(float(state6[0]), self._work[7], self._work[8], self._consts[0], *self._wind)
 
 
 def optimal_command(envelope, problem, state6, source="decomposition"):
@@ -445,6 +473,9 @@ class SafetyController:
         self._held = self._present = None
         if source != "6d" and self.policy._speed_axis:
             self._held, self._present = (np.empty(6), np.zeros(5)), (np.empty(6), np.zeros(5))
+        # a V-free decomposition's decisions with the lead are one compiled call too
+        # (_decide_decomposition); the 6D envelope's go call by call
+        self._fused = source != "6d" and not self.policy._speed_axis
         self.interventions = []
         self.intervening = False
         self._state, self._attitude = np.empty(6), np.empty(4)
@@ -475,7 +506,14 @@ class SafetyController:
                 threshold, self.intervening, margin is not None, 0.0 if margin is None else margin, self.lead_s,
                 self._loop, self._look_steps, self._look_dt_s, p._fast_vf, p._fast.params, p._pm, p._maps,
                 p._energy, p._work, p._plan, self._envelope._fast_sign, self._present, self._held)
-        elif lead:  # the other envelopes: the same rule, call by call
+        elif lead and self._fused:  # a V-free decomposition: the same rule in one compiled call
+            p = self.policy
+            p.forget()  # the kernel uses the Policy's work buffer
+            alpha, bank, clear, margin = _decide_decomposition(
+                s, float(nominal_alpha_rad), float(nominal_bank_rad), a, float(wind_fps[0]), float(wind_fps[1]),
+                threshold, self.lead_s, self._loop, self._look_steps, self._look_dt_s, p._fast_vf, p._slow_vf,
+                p._fast.params, p._slow.params, p._pm, p._maps, p._signs, p._slow_read, p._work)
+        elif lead:  # the 6D envelope: the same rule, call by call
             margin = self._envelope.margin(s, self._source)  # the present margin, logged
             ahead = predict(self.policy._pm, s, a[0], a[2], a[1], a[3], a[0], a[1], wind_fps[0], wind_fps[1],
                             self.lead_s, self._loop)
@@ -514,6 +552,37 @@ class SafetyController:
         s = self._state
         s[0], s[1], s[2], s[3], s[4], s[5] = state6
         return self.policy.worst_wind(s)
+
+
+@nb.njit(cache=True)
+def _decide_decomposition(state, nominal_alpha, nominal_bank, attitude, wx, wy, threshold, lead_s, loop, steps, dt_s,
+                          fast_vf, slow_vf, fast_params, slow_params, pm, maps, signs, slow_read, work):
+    """SafetyController.decide with the lead on a V-free decomposition envelope (the paper's
+    or the reach-avoid one), in one compiled call instead of four to six from Python
+    (numba's dispatch over the systems' parameter tuples: 10 to 20 us a decision): the
+    rule of decide's Python path, each "above the threshold?" asked of the margin alone
+    (_decomposition_margins, Envelope.margin's value) and the command evaluated only where
+    the controller flies. attitude: (alpha, bank, alpha rate, bank rate) rad, rad/s; the
+    arguments after dt_s are the Policy's. Returns (alpha, bank, clear, present margin);
+    alpha and bank NaN where clear (the nominal command flies)."""
+    alpha_hi = fast_params[4][fast_params[4].shape[0] - 1]
+    margin = _decomposition_margins(state, fast_vf, slow_vf, pm, maps, signs, slow_read, alpha_hi, work)[0]
+    ahead = predict(pm, state, attitude[0], attitude[2], attitude[1], attitude[3], attitude[0], attitude[1], wx, wy,
+                    lead_s, loop)
+    clear = margin > threshold and _decomposition_margins(ahead, fast_vf, slow_vf, pm, maps, signs, slow_read,
+                                                          alpha_hi, work)[0] > threshold
+    if clear and steps > 0:  # the nominal command held from the predicted state
+        look = ahead
+        for _ in range(steps):
+            look = rk4_step(pm, look, nominal_alpha, nominal_bank, wx, wy, dt_s)
+        clear = _decomposition_margins(look, fast_vf, slow_vf, pm, maps, signs, slow_read, alpha_hi,
+                                       work)[0] > threshold
+    if clear:
+        return math.nan, math.nan, True, margin
+    # predicted below the runway: no plan there, fly the present's
+    alpha, bank, _m, _f, _s = _decomposition(ahead if ahead[0] > 0.0 else state, fast_vf, slow_vf, fast_params,
+                                             slow_params, pm, maps, signs, slow_read, work)
+    return alpha, bank, False, margin
 
 
 @nb.njit(cache=True)
@@ -577,17 +646,23 @@ def _decide_energy(state, nominal_alpha, nominal_bank, attitude, wx, wy, thresho
 
 def fly_point_mass(policy, problem, state, worst_wind=True, dt_s=0.05, t_max_s=400.0):
     """The point-mass model (the envelope's own model) flown with the policy's command from
-    `state` until h < 0, against the policy's worst-case wind (or in calm air): (touchdown
-    state interpolated to h = 0, or None at the time limit; smallest margin on the way).
-    The envelope's consistency check: from inside, this should land within every limit."""
-    pm = problem.point_mass()
+    `state` until h < 0, against the policy's worst-case wind (or in calm air), as a flight
+    in JSBSim ends: at touchdown, on leaving the flight domain (problem.domain: stall,
+    ceiling, x, y, speed and gamma limits, checked every step) or at the time limit. The
+    envelope's consistency check: from inside, this should land within every limit.
+    Returns (touchdown state interpolated to h = 0, or None; smallest margin on the way;
+    "" at touchdown, else why the flight ended)."""
+    pm, domain = problem.point_mass(), problem.domain
     s, worst, t = np.array(state, dtype=np.float64), math.inf, 0.0
     while s[0] > 0.0 and t < t_max_s:
+        reason = domain.why_outside(s)
+        if reason:
+            return None, worst, reason
         alpha, bank, margin = policy.evaluate(s)
         worst = min(worst, margin)
         wx, wy = policy.worst_wind(s) if worst_wind else (0.0, 0.0)
         new = rk4_step(pm, s, alpha, bank, wx, wy, dt_s)
         if new[0] <= 0.0:
-            return s + (new - s) * (s[0] / (s[0] - new[0])), worst
+            return s + (new - s) * (s[0] / (s[0] - new[0])), worst, ""
         s, t = new, t + dt_s
-    return None, worst
+    return None, worst, f"time limit: {t_max_s:g} s" if s[0] > 0.0 else "started on or below the runway"

@@ -90,3 +90,60 @@ def assert_every_inside_run_landed(rows, margin):
     least `margin` and touched down within every constraint (the failures listed)."""
     assert all(r["grp"] == "inside" and r["margin0"] >= margin for r in rows)
     assert [r["outcome"] for r in rows] == ["landed"] * len(rows), [(r["outcome"], r["reason"]) for r in rows]
+
+
+def decide_against_the_rule(controller, env, policy, problem, rng, inside, elsewhere, glide, decisions):
+    """SafetyController.decide (lead 0.6 s, look-ahead 3 s) against its rule written out
+    on whole evaluations (Envelope.margin, Policy.evaluate): take over unless the present
+    margin, the margin at the predicted state and the margin where the nominal command
+    held for 3 s (six RK4 steps) takes it are all above the threshold (controller.margin,
+    plus its hysteresis while intervening), and fly the predicted state's command (the
+    present's once the prediction is below the runway), with the same interventions.
+    Half the states are drawn from `inside` with the glide command (alpha, bank) as
+    attitude and nominal, the rest from `elsewhere`, two arrays of states (30 % and 20 % of
+    the draws), with random ones; the attitude's rates are random, the wind (5, -3) ft/s, and
+    half of the decisions follow a worst_wind at the same state (the worst-case wind
+    mode). Returns (flips, cleared, predictions below the runway) for the caller's
+    coverage checks."""
+    from testbed.pointmass import rk4_step
+    from testbed.safety import predict
+    pm, loop = problem.point_mass(), np.array(problem.vehicle.attitude_loop)
+    first, second = elsewhere
+    intervening, flips, cleared, below, interventions = False, 0, 0, 0, []
+    for k in range(decisions):
+        pick = rng.uniform()
+        if pick < 0.5:
+            s, attitude = inside[rng.integers(len(inside))], glide
+            nominal = attitude
+        else:
+            s = first[rng.integers(len(first))] if pick < 0.8 else second[rng.integers(len(second))]
+            attitude = (float(rng.uniform(0.0, 0.3)), float(rng.uniform(-0.8, 0.8)))
+            nominal = (float(rng.uniform(0.0, 0.35)), float(rng.uniform(-1.0, 1.0)))
+        wind = (5.0, -3.0)
+        threshold = controller.margin + (controller.hysteresis if intervening else 0.0)
+        rates = tuple(rng.uniform(-0.3, 0.3, 2))
+        ahead = predict(pm, s, attitude[0], rates[0], attitude[1], rates[1], *attitude, wind[0], wind[1], 0.6, loop)
+        look = ahead
+        for _ in range(6):
+            look = rk4_step(pm, look, nominal[0], nominal[1], wind[0], wind[1], 0.5)
+        margin = env.margin(s)
+        alpha, bank, margin_ahead = policy.evaluate(ahead, attitude[1])
+        if not ahead[0] > 0.0:
+            alpha, bank, _m = policy.evaluate(s, attitude[1])
+        clear = margin > threshold and margin_ahead > threshold and env.margin(look) > threshold
+        if intervening and clear:
+            interventions[-1] = (interventions[-1][0], 0.1 * k)
+        elif not intervening and not clear:
+            interventions.append((0.1 * k, None))
+        flips += intervening == clear
+        cleared += clear
+        below += not ahead[0] > 0.0
+        intervening = not clear
+        expected = (alpha, bank, True, margin) if intervening else (*nominal, False, margin)
+        if rng.uniform() < 0.5:
+            controller.worst_wind(s)
+        got = controller.decide(0.1 * k, s, *nominal, (*attitude, *rates), wind)
+        assert np.array_equal(np.array(got, dtype=float), np.array(expected, dtype=float), equal_nan=True), (
+            k, s, got, expected)
+    assert controller.interventions == interventions
+    return flips, cleared, below

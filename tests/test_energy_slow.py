@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from energy_model_check import fly_model  # noqa: E402
 
-from conftest import CANNOT_LAND, COARSE_SCENARIO, assert_every_inside_run_landed, state6  # noqa: E402
+from conftest import CANNOT_LAND, COARSE_SCENARIO, assert_every_inside_run_landed, decide_against_the_rule, state6  # noqa: E402
 
 # the coarse test grid (about 25 s single-threaded): smaller slow grids leave it empty, and
 # so does the default wings_level_below_ft of 40 ft on this grid (scenarios/coarse-test-energy.toml);
@@ -68,8 +68,8 @@ def test_the_envelopes_own_command_lands_the_point_mass_from_inside_against_its_
     policy = Policy(env, problem)
     results = []
     for start in starts:
-        td, worst = fly_point_mass(policy, problem, start, worst_wind=True)
-        results.append(("no touchdown" if td is None else outcome(problem.touchdown, td), worst))
+        td, worst, end = fly_point_mass(policy, problem, start, worst_wind=True)
+        results.append((end or outcome(problem.touchdown, td), worst))
     assert [r for r, _worst in results] == ["landed"] * len(starts), results
 
 
@@ -244,12 +244,10 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
     worst-case wind mode. The prediction carries the attitude's motion (random rates) on
     through the inner loop (safety.predict, commanded to the present attitude). This
     coarse envelope is shallow (margins up to about 0.02): threshold 0, hysteresis 0.005."""
-    from testbed.pointmass import rk4_step
-    from testbed.safety import Policy, SafetyController, predict
+    from testbed.safety import Policy, SafetyController
     problem, env, _path, _file = small
     controller = SafetyController(env, problem, 0.0, 0.005, lead_s=0.6, look_ahead_s=3.0)
     policy = Policy(env, problem)
-    pm, loop = problem.point_mass(), np.array(problem.vehicle.attitude_loop)
     rng = np.random.default_rng(8)
     pool = rng.uniform([800.0, -10000.0, -300.0, 190 * FPS_PER_KT, math.radians(-12.0), -0.09],
                        [1800.0, -4000.0, 300.0, 230 * FPS_PER_KT, math.radians(-6.0), 0.09], (3000, 6))
@@ -258,42 +256,8 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
     low = rng.uniform([5.0, -3000.0, -200.0, 170 * FPS_PER_KT, math.radians(-8.0), -0.1],
                       [140.0, 0.0, 200.0, 210 * FPS_PER_KT, math.radians(-2.0), 0.1], (600, 6))
     assert len(inside) >= 20, len(inside)
-    intervening, flips, cleared, below, interventions = False, 0, 0, 0, []
-    for k in range(500):
-        pick = rng.uniform()
-        if pick < 0.5:
-            s, attitude = inside[rng.integers(len(inside))], (0.06, 0.0)
-            nominal = attitude
-        else:
-            s = (outside[rng.integers(len(outside))] if pick < 0.8 else low[rng.integers(len(low))])
-            attitude = (float(rng.uniform(0.0, 0.3)), float(rng.uniform(-0.8, 0.8)))
-            nominal = (float(rng.uniform(0.0, 0.35)), float(rng.uniform(-1.0, 1.0)))
-        wind = (5.0, -3.0)
-        threshold = 0.005 if intervening else 0.0
-        rates = tuple(rng.uniform(-0.3, 0.3, 2))
-        ahead = predict(pm, s, attitude[0], rates[0], attitude[1], rates[1], *attitude, wind[0], wind[1], 0.6, loop)
-        look = ahead
-        for _ in range(6):
-            look = rk4_step(pm, look, nominal[0], nominal[1], wind[0], wind[1], 0.5)
-        margin = env.margin(s)
-        alpha, bank, margin_ahead = policy.evaluate(ahead, attitude[1])
-        if not ahead[0] > 0.0:
-            alpha, bank, _m = policy.evaluate(s, attitude[1])
-        clear = margin > threshold and margin_ahead > threshold and env.margin(look) > threshold
-        if intervening and clear:
-            interventions[-1] = (interventions[-1][0], 0.1 * k)
-        elif not intervening and not clear:
-            interventions.append((0.1 * k, None))
-        flips += intervening == clear
-        cleared += clear
-        below += not ahead[0] > 0.0
-        intervening = not clear
-        expected = (alpha, bank, True, margin) if intervening else (*nominal, False, margin)
-        if rng.uniform() < 0.5:
-            controller.worst_wind(s)
-        got = controller.decide(0.1 * k, s, *nominal, (*attitude, *rates), wind)
-        assert _same(got, expected), (k, s, got, expected)
-    assert controller.interventions == interventions
+    flips, cleared, below = decide_against_the_rule(controller, env, policy, problem, rng, inside,
+                                                    (outside, low), (0.06, 0.0), 500)
     assert flips >= 20 and 20 <= cleared <= 480 and below >= 5, (flips, cleared, below)
 
 

@@ -127,17 +127,28 @@ scheme = "first_order"
 """
 
 
-def test_the_code_version_covers_every_testbed_module_the_envelope_imports():
-    """envelope.code_version hashes a hand list of files; every testbed module that
-    envelope.py imports, directly or not, is on it or exempt (stop 29 found queries.py,
-    stretch.py, units.py and vehicle.py missing: an edit there reused stale envelopes)."""
-    from testbed.compiled_cache import _imports, reachable
+def test_the_code_version_is_the_code_the_envelope_imports(tmp_path):
+    """envelope.code_version hashes envelope.py and the testbed modules it imports,
+    transitively (value_sources, derived from the import statements; stop 29 found a hand
+    list missing queries.py, stretch.py, units.py and vehicle.py, whose edits reused stale
+    envelopes): on a copy of the source tree, an edit to one of them changes it, an edit
+    to an exempt module or to one the envelope does not import does not."""
+    import shutil
     root = Path(envelope.__file__).resolve().parents[1]
-    found = reachable([root / "testbed" / "envelope.py"],
-                      lambda path: {m for m in _imports(path, root)[1] if m.parent.name == "testbed"})
-    seen = {path.name for path in found}
-    assert seen - set(envelope._TESTBED_FILES) - set(envelope.CODE_VERSION_EXEMPT) == set()
-    assert set(envelope._TESTBED_FILES) <= seen
+    names = {path.name for path in envelope.value_sources()}
+    assert {"envelope.py", "energy_slow.py", "pointmass.py", "queries.py", "stretch.py", "units.py", "vehicle.py"} <= names
+    assert not names & set(envelope.CODE_VERSION_EXEMPT) and not names & {"safety.py", "report.py", "campaign.py"}
+    shutil.copytree(root / "testbed", tmp_path / "testbed", ignore=shutil.ignore_patterns("__pycache__", "data"))
+    base = envelope.code_version(tmp_path)
+    assert base == envelope.code_version()
+    for name, counts in (("stretch.py", True), ("units.py", True), ("envelope.py", True), ("energy_read.py", False),
+                         ("errors.py", False), ("safety.py", False)):
+        path = tmp_path / "testbed" / name
+        text = path.read_text()
+        path.write_text(text + "\n# an edit\n")
+        assert (envelope.code_version(tmp_path) != base) == counts, name
+        path.write_text(text)
+    assert envelope.code_version(tmp_path) == base
 
 
 def test_cache_reuses_only_a_matching_intact_envelope(tmp_path):
@@ -214,8 +225,32 @@ def test_a_slow_grid_that_does_not_resolve_the_touchdown_box_is_reported(tmp_pat
         assert was_loaded is loaded and messages[0] == expected
 
 
+def test_a_value_that_did_not_converge_is_reported(tmp_path):
+    """A reach-avoid solve that gives up at max_horizon_s leaves a value that is that
+    horizon's, not the steady set: envelope.unconverged names it, and compute_or_load
+    reports it whether it computes or loads the envelope; an envelope whose values
+    converged gives no warning."""
+    path = tmp_path / "short.toml"
+    path.write_text(TINY.replace("[envelope]\n", "[envelope]\nmax_horizon_s = 10.0\nconvergence_window_s = 5.0\n"))
+    short = envelope.Problem.from_scenario(scenario.load(path))
+    for loaded in (False, True):
+        messages = []
+        env, _file, was_loaded = envelope.compute_or_load(short, tmp_path / "cache", progress=messages.append)
+        assert was_loaded is loaded
+        assert env.fast.metadata["converged"] is False and env.fast.metadata["horizon"] == pytest.approx(10.0)
+        warnings = envelope.unconverged(env)
+        assert len(warnings) == 1 and "fast value did not converge" in warnings[0] and "after 10 s" in warnings[0]
+        assert "max_horizon_s" in warnings[0] and warnings[0] in messages, messages
+    path.write_text(TINY)
+    full = envelope.Problem.from_scenario(scenario.load(path))
+    messages = []
+    env, _file, _loaded = envelope.compute_or_load(full, tmp_path / "cache", progress=messages.append)
+    assert env.fast.metadata["converged"] is True and envelope.unconverged(env) == []
+    assert not any("did not converge" in m for m in messages)
+
+
 @pytest.mark.xfail(strict=True, reason="known gap (README, 'What the envelope does not yet do'): the decomposition's "
-                   "combined command lands 30 of 40 inside starts of this grid within every limit against the "
+                   "combined command lands 29 of 40 inside starts of this grid within every limit against the "
                    "worst-case wind and 7 of 40 in calm air (benchmarks/consistency.py); most of the rest touch down "
                    "over the sink limit, many short of the box")
 def test_the_envelopes_own_control_lands_the_point_mass_from_inside(coarse):
@@ -239,8 +274,8 @@ def test_the_envelopes_own_control_lands_the_point_mass_from_inside(coarse):
     assert len(starts) == 6, f"only {len(starts)} of 20,000 draws inside with margin 0.02"
     t = problem.touchdown
     for s in starts:
-        td, _worst = fly_point_mass(policy, problem, s)
-        assert td is not None, s
+        td, _worst, end = fly_point_mass(policy, problem, s)
+        assert td is not None and end == "", (s, end)
         h, x, y, v, gamma, psi = td
         assert -v * math.sin(gamma) <= t.max_sink_fps and t.min_speed_fps <= v <= t.max_speed_fps, (s, td)
         assert abs(x) <= t.x_half_ft and abs(y) <= t.y_half_ft and abs(psi) <= t.psi_half_rad, (s, td)

@@ -102,6 +102,28 @@ def test_summary_splits_by_start_group(campaign_dir):
     md = (campaign_dir / "summary.md").read_text()
     assert "| inside | 3 | 2 | 66.7 % |" in md and "| all | 8 | 3 | 37.5 % |" in md
     assert (campaign_dir / "results.csv").read_text().count("\n") == 9
+    assert s["envelope_warnings"] is None and "No envelope.npz in this folder" in md  # no envelope: not checked
+
+
+def test_an_unconverged_envelope_is_said_first_in_the_report(campaign_dir, coarse):
+    """The campaign's envelope.npz with a value that did not converge (envelope.unconverged):
+    summary.json lists the warning and summary.md says it before the tables; with the
+    converged envelope, no warning."""
+    import reach
+    from testbed import envelope
+
+    env = coarse[3]
+    for converged in (True, False):
+        fast = reach.ValueFunction(env.fast.grid, env.fast.values, dict(env.fast.metadata, converged=converged))
+        envelope.Envelope(fast, env.slow, env.sixd, env.meta, terminal=env.terminal).save(campaign_dir / "envelope.npz")
+        s = report.write_report(campaign_dir, progress=lambda _line: None)
+        md = (campaign_dir / "summary.md").read_text()
+        assert json.loads((campaign_dir / "summary.json").read_text())["envelope_warnings"] == s["envelope_warnings"]
+        if converged:
+            assert s["envelope_warnings"] == [] and "not converged" not in md and "No envelope.npz" not in md
+        else:
+            assert len(s["envelope_warnings"]) == 1 and "fast value did not converge" in s["envelope_warnings"][0]
+            assert md.index("**The envelope is not converged**: the fast value") < md.index("| start |")
 
 
 def test_plots_are_pngs_and_the_track_is_read_from_mcap(campaign_dir):

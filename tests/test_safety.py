@@ -17,6 +17,8 @@ from testbed.rlv_systems import SlowRLV
 from testbed.safety import GAMMA_GAIN_PER_S, Policy, SafetyController, optimal_command, predict
 from testbed.stretch import jacobian, to_physical
 
+from conftest import decide_against_the_rule
+
 SCENARIO = """
 name = "safety-test"
 [flight_domain]
@@ -577,3 +579,74 @@ def test_the_decision_does_not_feed_back_the_command_sent_before(setup):
         after.decide(0.0, s, 0.35, -1.0, attitude)  # an earlier decision, another nominal
         got, again = fresh.decide(0.1, s, 0.0, 1.0, attitude), after.decide(0.1, s, 0.0, 1.0, attitude)
         assert got[:2] == again[:2] or (np.isnan(got[0]) and np.isnan(again[0])), (got, again)
+
+
+@pytest.mark.parametrize("path", ["reach-avoid", "interpolated"])
+def test_the_controllers_decisions_are_those_of_its_margins(setup, path):
+    """SafetyController.decide with the lead and the look-ahead on a V-free decomposition
+    (one compiled call, safety._decide_decomposition) against the rule written out on
+    Envelope.margin and Policy.evaluate: take over unless the present margin, the margin at
+    the predicted state and the margin where the nominal command held for look_ahead_s
+    takes it are all above the threshold (margin, margin + hysteresis while intervening),
+    and fly the predicted state's command (the present's once the prediction is below the
+    runway), with the same interventions. On the reach-avoid envelope (flare cap, slow
+    value read along the flight path) and on its interpolated twin (the paper's path),
+    over states deep inside (a gentle command), anywhere in the domain and near the
+    runway (random commands), so that it takes over, hands back and predicts below the
+    runway."""
+    env, problem, _policy = setup
+    if path == "interpolated":
+        env = envelope.Envelope(env.fast, _interpolated(env.slow), None,
+                                {k: v for k, v in env.meta.items() if k != "flare"})
+    policy = Policy(env, problem)
+    rng = np.random.default_rng(41)
+    pool = _states(problem, rng, 4000)
+    margins = env.margin(pool)
+    # this coarse grid has no inside (every margin is negative): the threshold sits among
+    # the margins instead, above 80 % of them, and "inside" is above 97 %
+    controller = SafetyController(env, problem, float(np.nanquantile(margins, 0.8)), 1.0, lead_s=0.6,
+                                  look_ahead_s=3.0)
+    assert controller._fused
+    inside = pool[margins > np.nanquantile(margins, 0.97)]
+    assert len(inside) >= 20, len(inside)
+    flips, cleared, below = decide_against_the_rule(controller, env, policy, problem, rng, inside,
+                                                    (pool, _approach_states(problem, rng, 600)),
+                                                    (0.1, 0.0), 600)
+    assert flips >= 20 and 20 <= cleared <= 580 and below >= 5, (flips, cleared, below)
+
+
+class _Held:
+    """A policy that holds one command (margin 0, calm air): for fly_point_mass's ends."""
+
+    def __init__(self, alpha_rad, bank_rad):
+        self.command = (alpha_rad, bank_rad)
+
+    def evaluate(self, _state):
+        return (*self.command, 0.0)
+
+    def worst_wind(self, _state):
+        return 0.0, 0.0
+
+
+def test_the_point_mass_check_ends_where_a_flight_in_jsbsim_would(setup):
+    """fly_point_mass ends as testbed.flyrun's flights do: above the domain's ceiling, a
+    stall below its speed, beyond its x limit, the time limit, each with its reason and no touchdown; a
+    touchdown with none."""
+    from testbed.safety import fly_point_mass
+
+    _env, problem, _policy = setup
+    d = problem.domain
+    start = np.array([800.0, -3000.0, 0.0, 230.0 * 1.6878098571, math.radians(-6.0), 0.0])
+    td, worst, end = fly_point_mass(_Held(d.max_alpha_rad, 0.0), problem, start, worst_wind=False)
+    assert td is None and worst == 0.0 and end == f"left the flight domain: h = 1001 ft above {d.max_altitude_ft:.0f} ft"
+    slow = np.array([300.0, -3000.0, 0.0, 160.0 * 1.6878098571, math.radians(10.0), 0.0])  # climbing, slowing
+    td, _worst, end = fly_point_mass(_Held(math.radians(10.0), 0.0), problem, slow, worst_wind=False)
+    assert td is None and end.startswith("stall: V = ") and end.endswith("below 150 kt"), end
+    away = np.array([800.0, d.min_x_ft + 300.0, 0.0, 230.0 * 1.6878098571, math.radians(-3.0), math.pi])
+    td, _worst, end = fly_point_mass(_Held(math.radians(6.0), 0.0), problem, away, worst_wind=False)
+    assert td is None and end.startswith("left the flight domain: x = ") and f"below {d.min_x_ft:.0f} ft" in end, end
+    td, _worst, end = fly_point_mass(_Held(math.radians(6.0), 0.0), problem, start, worst_wind=False, t_max_s=0.2)
+    assert td is None and end == "time limit: 0.2 s"
+    low = np.array([300.0, -4000.0, 0.0, 230.0 * 1.6878098571, math.radians(-6.0), 0.0])
+    td, _worst, end = fly_point_mass(_Held(math.radians(4.0), 0.0), problem, low, worst_wind=False)
+    assert end == "" and td[0] == pytest.approx(0.0, abs=1e-9) and low[1] < td[1] < d.max_x_ft, (end, td)
