@@ -26,12 +26,15 @@ COLUMNS = ("t_s", "h_ft", "x_ft", "y_ft", "V_fps", "gamma_rad", "psi_rad", "fast
 
 
 def fly_logged(policy, env, problem, state, worst_wind=True, dt_s=0.05, t_max_s=400.0):
-    """fly_point_mass with a log: (touchdown state or None, rows (n, len(COLUMNS)))."""
+    """fly_point_mass with a log: (touchdown state or None, rows (n, len(COLUMNS))); None
+    where the flight leaves the flight domain or the time runs out, as fly_point_mass's."""
     pm = problem.point_mass()
     flare_args = envelope.flare_limit(env.meta["flare"])
     s, t, rows = np.array(state, dtype=np.float64), 0.0, []
     g = np.empty(3)
     while s[0] > 0.0 and t < t_max_s:
+        if not np.isfinite(s).all() or problem.domain.why_outside(s):
+            return None, np.array(rows)
         alpha, bank, margin, m_f, m_s = policy.parts(s)
         wx, wy = policy.worst_wind(s) if worst_wind else (0.0, 0.0)
         fg = env.grid_state(s, gamma=True)[[0, 3, 4]]

@@ -71,8 +71,8 @@ class FlightDomain:
 
     def why_outside(self, state):
         """Why the state (h, x, y, V, gamma, psi) is outside the flight domain (a reason
-        text: stall, speed, ceiling, x, y or gamma limit), or "" inside; the floor is the
-        touchdown's, not checked here. Checked at every step of a flight: the text is only
+        text: stall, speed, ceiling, x, y or gamma limit, or a NaN among them), or "" inside;
+        the floor is the touchdown's, not checked here. Checked at every step of a flight: the text is only
         formatted for a state that is out."""
         h, x, y, v, gamma, _psi = state
         if (self.min_speed_fps <= v <= self.max_speed_fps and h <= self.max_altitude_ft
@@ -89,7 +89,7 @@ class FlightDomain:
                   (abs(y) > self.max_abs_y_ft, f"|y| = {abs(y):.0f} ft above {self.max_abs_y_ft:.0f} ft"),
                   (gamma < self.min_gamma_rad, f"gamma = {deg(gamma):.1f} deg below {deg(self.min_gamma_rad):.0f} deg"),
                   (gamma > self.max_gamma_rad, f"gamma = {deg(gamma):.1f} deg above {deg(self.max_gamma_rad):.0f} deg"))
-        return "left the flight domain: " + next(text for bad, text in checks if bad)
+        return "left the flight domain: " + next((text for bad, text in checks if bad), "a non-finite state")
 
     def scales(self):
         """Half-extent of the domain along (h, x, y, V, gamma, psi): the divisors that make

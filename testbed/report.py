@@ -25,6 +25,7 @@ import numpy as np
 
 from testbed import scenario as scenario_mod
 from testbed.envelope import load, unconverged
+from testbed.errors import InputError
 from testbed.slow_slices import slow_margins
 from testbed.store import FILENAME, Store
 from testbed.units import FPS_PER_KT
@@ -118,7 +119,8 @@ def markdown(summary):
     warnings = s.get("envelope_warnings")
     if warnings is None:
         lines += ["No envelope.npz in this folder: whether the envelope's values converged is not checked.", ""]
-    lines += [f"**The envelope is not converged**: {w.removeprefix('warning: ')}." for w in warnings or ()]
+    lines += [f"**The envelope is not converged**: {w.removeprefix('warning: ')}." if "did not converge" in w
+              else f"**{w.removeprefix('warning: ')}**." for w in warnings or ()]
     lines += [""] if warnings else []
     lines += [
              f"Landed = touchdown with sink <= {lim['max_sink_fps']:g} ft/s, speed {lim['min_speed_kt']:g} to "
@@ -158,17 +160,21 @@ def write_report(out_dir, csv=False, progress=print, envelope=None):
     does: loading 430 MB again took about 1 s of the quickstart campaign's 3 s report);
     else out_dir's envelope.npz is loaded. The summary's envelope_warnings are the
     envelope's values that did not converge (testbed.envelope.unconverged; None without
-    an envelope file)."""
+    an envelope file; one warning that says why where the file cannot be read)."""
     out_dir = Path(out_dir)
     with Store.open(out_dir / FILENAME) as store:
         rows, campaign = store.rows(), store.campaign()
         if csv:
             progress(f"wrote {store.export_csv(out_dir / 'results.csv')}")
     summary = summarize(rows, campaign)
+    unreadable = None
     if envelope is None and (out_dir / "envelope.npz").is_file():
-        envelope = load(out_dir / "envelope.npz")  # its arrays mapped, read where the plots need them
+        try:
+            envelope = load(out_dir / "envelope.npz")  # its arrays mapped, read where the plots need them
+        except InputError as exc:  # the tables are rebuilt all the same, the slices left out
+            unreadable = f"warning: {exc}; whether its values converged is not checked, and no envelope slice is drawn"
     # a value that did not converge makes every margin of the campaign suspect: said first
-    summary["envelope_warnings"] = None if envelope is None else unconverged(envelope)
+    summary["envelope_warnings"] = ([unreadable] if unreadable else None) if envelope is None else unconverged(envelope)
     _write_text(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
     _write_text(out_dir / "summary.md", markdown(summary))
     plots = out_dir / "plots"

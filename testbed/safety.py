@@ -374,8 +374,11 @@ class Policy:
     def worst_wind(self, state6):
         """(W_x, W_y) ft/s: the wind of the bound at the state's h that most reduces the
         margin, from the slow (decomposition) or 6D value's gradient."""
-        if self.source != "6d" and not self._speed_axis:  # the margins' gradient alone: no command
-            self.forget()  # the work buffer is overwritten
+        if self.source != "6d" and not self._speed_axis:
+            if self._last_key is not None and self._last_key[:6] == self._key(state6, math.nan)[:6]:
+                # evaluated at this state (any bank): its slow gradient is in the work buffer
+                return _worst_wind(float(state6[0]), self._work[11], self._work[12], self._signs[1], *self._wind)
+            self.forget()  # the margins' gradient alone, no command: the work buffer is overwritten
             alpha_hi = self._fast.params[4][-1]
             wx, wy = _decomposition_worst_wind(state6, self._fast_vf, self._slow_vf, self._pm, self._maps, self._signs,
                                                self._slow_read, alpha_hi, self._work, *self._wind)
@@ -602,7 +605,7 @@ def _decide_energy(state, nominal_alpha, nominal_bank, attitude, wx, wy, thresho
                    fast_sign, present, held):
     """SafetyController.decide with the lead on an energy-aware envelope, in one compiled
     call instead of five to seven (each costing about 5 us of numba's dispatch over the
-    envelope's arrays): the rule of decide's Python path (the other envelopes'), with the
+    envelope's arrays): the rule of decide's Python path (the 6D envelope's), with the
     energy-aware readings' economies: the "above the threshold?" readings stop once they
     prove it, and the predicted state is read in full first while the controller flies
     (it most often flies on; the test there then reads no more). attitude:
@@ -655,7 +658,7 @@ def fly_point_mass(policy, problem, state, worst_wind=True, dt_s=0.05, t_max_s=4
     pm, domain = problem.point_mass(), problem.domain
     s, worst, t = np.array(state, dtype=np.float64), math.inf, 0.0
     while s[0] > 0.0 and t < t_max_s:
-        reason = domain.why_outside(s)
+        reason = domain.why_outside(s) if np.isfinite(s).all() else "non-finite state"
         if reason:
             return None, worst, reason
         alpha, bank, margin = policy.evaluate(s)
@@ -665,4 +668,6 @@ def fly_point_mass(policy, problem, state, worst_wind=True, dt_s=0.05, t_max_s=4
         if new[0] <= 0.0:
             return s + (new - s) * (s[0] / (s[0] - new[0])), worst, ""
         s, t = new, t + dt_s
+    if not np.isfinite(s).all():
+        return None, worst, "non-finite state"
     return None, worst, f"time limit: {t_max_s:g} s" if s[0] > 0.0 else "started on or below the runway"

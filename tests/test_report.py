@@ -124,6 +124,11 @@ def test_an_unconverged_envelope_is_said_first_in_the_report(campaign_dir, coars
         else:
             assert len(s["envelope_warnings"]) == 1 and "fast value did not converge" in s["envelope_warnings"][0]
             assert md.index("**The envelope is not converged**: the fast value") < md.index("| start |")
+    (campaign_dir / "envelope.npz").write_bytes(b"not an envelope")  # unreadable: the tables all the same
+    s = report.write_report(campaign_dir, progress=lambda _line: None)
+    assert s["runs"] == 8 and len(s["envelope_warnings"]) == 1, s["envelope_warnings"]
+    assert "envelope.npz" in s["envelope_warnings"][0] and "not checked" in s["envelope_warnings"][0]
+    assert "not checked, and no envelope slice is drawn" in (campaign_dir / "summary.md").read_text()
 
 
 def test_plots_are_pngs_and_the_track_is_read_from_mcap(campaign_dir):

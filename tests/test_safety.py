@@ -326,6 +326,17 @@ def test_worst_wind_is_a_corner_that_lowers_the_slow_margin_most(setup):
     assert checked >= 40 and lowered >= 20
 
 
+def test_the_worst_wind_read_after_an_evaluation_is_the_one_read_alone(setup):
+    """Policy.worst_wind on a V-free envelope: right after an evaluation at the same state
+    it reads that evaluation's slow gradient, else the margins' own; the same corner."""
+    env, problem, _policy = setup
+    after, alone = Policy(env, problem), Policy(env, problem)
+    rng = np.random.default_rng(17)
+    for state in np.vstack([_states(problem, rng, 60), _approach_states(problem, rng, 60)]):
+        after.evaluate(state, 0.3)
+        assert after.worst_wind(state) == alone.worst_wind(state)
+
+
 def _flipped(vf):
     """The same value function in the other sign convention ({V >= 0} <-> {V <= 0})."""
     flipped = "V >= 0" if vf.metadata["set"] == "V <= 0" else "V <= 0"
@@ -650,3 +661,8 @@ def test_the_point_mass_check_ends_where_a_flight_in_jsbsim_would(setup):
     low = np.array([300.0, -4000.0, 0.0, 230.0 * 1.6878098571, math.radians(-6.0), 0.0])
     td, _worst, end = fly_point_mass(_Held(math.radians(4.0), 0.0), problem, low, worst_wind=False)
     assert end == "" and td[0] == pytest.approx(0.0, abs=1e-9) and low[1] < td[1] < d.max_x_ft, (end, td)
+    broken = low.copy()
+    broken[3] = math.nan
+    assert fly_point_mass(_Held(math.radians(4.0), 0.0), problem, broken, worst_wind=False) == (None, math.inf,
+                                                                                                 "non-finite state")
+    assert d.why_outside(broken) == "left the flight domain: a non-finite state"
