@@ -167,14 +167,16 @@ def write_report(out_dir, csv=False, progress=print, envelope=None):
         if csv:
             progress(f"wrote {store.export_csv(out_dir / 'results.csv')}")
     summary = summarize(rows, campaign)
-    unreadable = None
+    warnings = None  # no envelope file: not checked
     if envelope is None and (out_dir / "envelope.npz").is_file():
         try:
             envelope = load(out_dir / "envelope.npz")  # its arrays mapped, read where the plots need them
         except InputError as exc:  # the tables are rebuilt all the same, the slices left out
-            unreadable = f"warning: {exc}; whether its values converged is not checked, and no envelope slice is drawn"
+            warnings = [f"warning: {exc}; whether its values converged is not checked, and no envelope slice is drawn"]
+    if envelope is not None:
+        warnings = unconverged(envelope)
     # a value that did not converge makes every margin of the campaign suspect: said first
-    summary["envelope_warnings"] = ([unreadable] if unreadable else None) if envelope is None else unconverged(envelope)
+    summary["envelope_warnings"] = warnings
     _write_text(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
     _write_text(out_dir / "summary.md", markdown(summary))
     plots = out_dir / "plots"
