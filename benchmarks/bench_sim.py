@@ -86,7 +86,8 @@ def closed_loop_case(args):
     JSBSim's own run(), and right after, under the same load, one raw JSBSim flight
     (bench_steps) for that repeat's fraction of raw; then one more, untimed pass with
     SafetyController.decide wrapped in a clock, for the share of the wall time inside the
-    controller's decisions and the median decision of these flights. The envelope comes from the cache ($GLIDEBACK_CACHE)."""
+    controller's decisions and the median decision of these flights; and the loop's floor,
+    the same runs with decisions that cost nothing (_free_decisions). The envelope comes from the cache ($GLIDEBACK_CACHE)."""
     import dataclasses
     import tempfile
 
@@ -111,6 +112,7 @@ def closed_loop_case(args):
             outcomes = [r["outcome"] for r in rows]
         controller_share, decision_us = _controller_share(lambda: [fly_run(scn, k, out, env, path)
                                                                    for k in range(args.runs)])
+        free = _free_decisions(lambda: [fly_run(scn, k, out, env, path) for k in range(args.runs)], args)
     fraction = statistics.median(c / r for c, r in zip(rates, raws))
     return {"case": "closed-loop", "scenario": scn.name, "runs_per_repeat": args.runs, "outcomes": outcomes,
             "sim_rate_hz": raw["sim"]["rate_hz"], "guidance_rate_hz": raw["guidance"]["rate_hz"],
@@ -120,7 +122,32 @@ def closed_loop_case(args):
             "closed_loop_wall_fraction_in_jsbsim": round(statistics.median(inside), 3),
             "closed_loop_wall_fraction_in_controller": round(controller_share, 3),
             "closed_loop_decision_us": round(decision_us, 2),
+            "free_decisions_fraction_of_raw": round(free[0], 3),
+            "free_decisions_wall_fraction_in_jsbsim": round(free[1], 3),
             "repeats": args.repeats, "statistic": "median"}
+
+
+def _free_decisions(fly, args):
+    """(fraction of raw, share of the wall time in JSBSim) of fly() (a list of results
+    rows) with decisions that cost nothing: SafetyController.decide passing the nominal
+    command with no reading (margin NaN), each repeat followed by a raw flight as above.
+    The loop's own floor (JSBSim, the state read, guidance, logging, the run's set-up):
+    what the closed loop would reach with an instantaneous controller, not a flight to
+    judge (nothing is guarded)."""
+    from testbed.safety import SafetyController
+
+    decide, ratios, inside = SafetyController.decide, [], []
+    SafetyController.decide = lambda self, t, s, alpha, bank, attitude=None, wind_fps=(0.0, 0.0): (
+        alpha, bank, False, math.nan)
+    try:
+        for _ in range(args.repeats):
+            rows = fly()
+            wall = sum(r["wall_s"] for r in rows)
+            ratios.append(sum(r["steps"] for r in rows) / wall / bench_steps(args.steps, 1, raw=True))
+            inside.append(sum(r["jsbsim_s"] for r in rows) / wall)
+    finally:
+        SafetyController.decide = decide
+    return statistics.median(ratios), statistics.median(inside)
 
 
 def _controller_share(fly):
@@ -154,7 +181,11 @@ def controller_case(args):
     alone). On a V-free decomposition, also its baseline in the same run: the same
     decisions with the rule called step by step from Python instead of in one compiled
     call, timed alternating with the compiled decisions state by state
-    (decision_alternating_us, decision_call_by_call_us). On an energy-aware envelope, also its baseline in the same run: the decision and
+    (decision_alternating_us, decision_call_by_call_us). On either, also the decision and
+    the worst-wind query with every compiled kernel called through numba's dispatcher
+    (safety.DIRECT_CALLS off: decision_dispatched_us, worst_wind_dispatched_us), timed
+    alternating with the shipped calls straight to the compiled functions (the
+    *_direct_alternating_us). On an energy-aware envelope, also its baseline in the same run: the decision and
     one reading (the present margin) with every descent flown instead of read from the
     envelope's descent table."""
     from testbed import envelope, scenario
@@ -175,19 +206,32 @@ def controller_case(args):
 
     def per_call_us(call, *others):
         """Median us of call (and of each of others) over the states, the calls alternating
-        state by state so that the machine's drifts fall on all of them alike."""
+        state by state so that the machine's drifts fall on all of them alike, and which of
+        them reads a state first rotating from state to state: the first to read a state
+        waits for its envelope data to come into the caches, about 5 to 10 us of a
+        decision, which the others then find there."""
         calls = (call,) + others
         for c in calls:
             c(states[0])  # warm-up: numba compilation
         clock, times = time.perf_counter, [[] for _ in calls]
-        for s in states:
-            for c, spent in zip(calls, times):
+        for i, s in enumerate(states):
+            for j in range(len(calls)):
+                k = (i + j) % len(calls)
                 t0 = clock()
-                c(s)
-                spent.append(clock() - t0)
+                calls[k](s)
+                times[k].append(clock() - t0)
         medians = [statistics.median(spent) * 1e6 for spent in times]
         return medians[0] if not others else medians
 
+    # one untimed pass over the states first, by a controller of its own: the envelope's
+    # arrays are mapped from its file (testbed/arrayfile.py) and a page is read on its first
+    # touch, which would fall on the first figure timed (once resident, the pages are shared
+    # by every run and worker)
+    warm = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], c["lead_s"], c["look_ahead_s"])
+    for s in states:
+        warm.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0))
+        warm.worst_wind(s)
+        env.margin(s, c["source"])
     # with the actual attitude (alpha 0.1 rad, wings level) and a calm wind, as the flight
     # loop calls it: with [controller] lead_s > 0 a decision reads the envelope twice, three
     # times with look_ahead_s > 0
@@ -202,6 +246,24 @@ def controller_case(args):
     # state alone (what the issue names a decision; the lead's prediction is on top of it)
     plain = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], 0.0, 0.0)
     result["decision_without_lead_us"] = round(per_call_us(lambda s: plain.decide(0.0, s, 0.1, 0.0)), 2)
+    if controller._fused or controller._present is not None:
+        # the compiled decision called straight (SafetyController._compiled_decision)
+        # against its call through numba's dispatcher, alternating state by state
+        from testbed import safety
+
+        dispatched = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], c["lead_s"],
+                                      c["look_ahead_s"])
+        safety.DIRECT_CALLS = False
+        dispatched.decide(0.0, states[0], 0.1, 0.0, (0.1, 0.0), (0.0, 0.0))  # binds its kernel: the dispatcher
+        dispatched.worst_wind(states[0])
+        safety.DIRECT_CALLS = True
+        direct, through = per_call_us(lambda s: controller.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0)),
+                                      lambda s: dispatched.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0)))
+        result["decision_direct_alternating_us"] = round(direct, 2)
+        result["decision_dispatched_us"] = round(through, 2)
+        direct, through = per_call_us(controller.worst_wind, dispatched.worst_wind)
+        result["worst_wind_direct_alternating_us"] = round(direct, 2)
+        result["worst_wind_dispatched_us"] = round(through, 2)
     if controller._fused:
         # a V-free decomposition: its baseline in the same run, the same rule call by call
         # from Python (the 6D envelope's path; stop 29's for every V-free envelope), the

@@ -55,7 +55,8 @@ lead, a decision evaluates the present margin in full (it is logged) and asks of
 predicted and look-ahead states only whether their margin is above the threshold; the
 predicted state's command is evaluated only where the controller flies. On an
 energy-aware envelope the whole decision is one compiled call (_decide_energy: numba's
-dispatch over the envelope's arrays costs about 5 us a call), its "above the threshold?"
+dispatch over the envelope's arrays costs about 5 us a call, and since stop 31 every
+kernel after its first call is called straight, without it: _direct), its "above the threshold?"
 readings stop at the first pseudo-control that proves it (Policy.margin_exceeds and
 Envelope.margin_exceeds make the same test of one state), the predicted state is read in
 full at once while the controller flies (it most often flies on), and the present,
@@ -275,6 +276,9 @@ class Policy:
         self._maps = np.array([s_h, s_x, s_y, s_g, c_g, s_fh])
         self._wind = problem.wind.bound_table(problem.wind_bound_sigmas)
         self._work = np.zeros(48)
+        # the state every kernel reads (its argument types then never change: _compiled)
+        # and the kernels' compiled functions, each bound at its first call (_direct)
+        self._s, self._entries = np.empty(6), {}
         if source == "6d":
             self._vf = lookup_args(envelope.sixd)
             sign = 1.0 if _mode(envelope.sixd) == "max" else -1.0
@@ -321,16 +325,36 @@ class Policy:
         vehicle's actual bank (rad), for the energy-aware plan's lift (NaN: unknown)."""
         key = self._key(state6, bank_now)
         if key != self._last_key:
+            s = self._state(state6)
             if self.source != "6d" and self._speed_axis:
-                self._last = _decomposition_speed(state6, self._fast_vf, self._fast.params, self._pm, self._maps,
-                                                  self._energy, self._work, self._plan, float(bank_now), -math.inf)
+                self._last = self._compiled(_decomposition_speed, (s, self._fast_vf, self._fast.params, self._pm,
+                                                                   self._maps, self._energy, self._work, self._plan,
+                                                                   float(bank_now), -math.inf))
             elif self.source == "6d":
-                self._last = _sixd(state6, self._vf, self._pm, self._alphas, self._maps, self._consts, self._work)
+                self._last = self._compiled(_sixd, (s, self._vf, self._pm, self._alphas, self._maps, self._consts,
+                                                    self._work))
             else:
-                self._last = _decomposition(state6, self._fast_vf, self._slow_vf, self._fast.params, self._slow.params,
-                                            self._pm, self._maps, self._signs, self._slow_read, self._work)
+                self._last = self._compiled(_decomposition, (s, self._fast_vf, self._slow_vf, self._fast.params,
+                                                             self._slow.params, self._pm, self._maps, self._signs,
+                                                             self._slow_read, self._work))
             self._last_key = key
         return self._last
+
+    def _state(self, state6):
+        """state6 (h, x, y, V, gamma, psi) copied into the Policy's own float64 buffer."""
+        self._s[:] = state6
+        return self._s
+
+    def _compiled(self, kernel, args):
+        """kernel(*args), straight to its compiled function after the first call (_direct):
+        every call passes the same argument types (the state is the Policy's buffer, the
+        others its arrays and floats)."""
+        entry = self._entries.get(kernel)
+        if entry is not None:
+            return entry(*args)
+        result = kernel(*args)
+        self._entries[kernel] = _direct(kernel, args) if DIRECT_CALLS else kernel
+        return result
 
     def forget(self):
         """Drop the last evaluation: a compiled caller (_decide_energy) has used the buffers."""
@@ -361,8 +385,9 @@ class Policy:
         key = self._key(state6, bank_now)
         if key == self._last_key:
             return self._last[2] > threshold
-        result = _decomposition_speed(state6, self._fast_vf, self._fast.params, self._pm, self._maps, self._energy,
-                                      self._work, self._plan, float(bank_now), float(threshold))
+        result = self._compiled(_decomposition_speed, (self._state(state6), self._fast_vf, self._fast.params,
+                                                       self._pm, self._maps, self._energy, self._work, self._plan,
+                                                       float(bank_now), float(threshold)))
         # a stopped reading leaves no plan in the buffers worst_wind reads: nothing cached
         self._last, self._last_key = (result, key) if self._plan[0] == self._plan[0] else (None, None)
         return result[2] > threshold
@@ -380,8 +405,9 @@ class Policy:
                 return _worst_wind(float(state6[0]), self._work[11], self._work[12], self._signs[1], *self._wind)
             self.forget()  # the margins' gradient alone, no command: the work buffer is overwritten
             alpha_hi = self._fast.params[4][-1]
-            wx, wy = _decomposition_worst_wind(state6, self._fast_vf, self._slow_vf, self._pm, self._maps, self._signs,
-                                               self._slow_read, alpha_hi, self._work, *self._wind)
+            wx, wy = self._compiled(_decomposition_worst_wind, (self._state(state6), self._fast_vf, self._slow_vf,
+                                                                self._pm, self._maps, self._signs, self._slow_read,
+                                                                float(alpha_hi), self._work, *self._wind))
             return float(wx), float(wy)
         self._run(state6)  # leaves the clamped grid state and its gradient in the work buffer
         if self.source != "6d":  # the energy-aware slow reading's worst corner
@@ -394,6 +420,26 @@ def optimal_command(envelope, problem, state6, source="decomposition"):
     Builds the systems on every call; a SafetyController (or a Policy) builds them once."""
     alpha, bank, _margin = Policy(envelope, problem, source).evaluate(np.asarray(state6, dtype=np.float64))
     return alpha, bank
+
+
+# False: the kernels bound from then on (a Policy's or a SafetyController's, at their
+# first call) stay behind numba's dispatcher: _direct's baseline in benchmarks/bench_sim.py
+DIRECT_CALLS = True
+
+
+def _direct(kernel, args):
+    """The compiled function that numba's dispatcher `kernel` has just run on args, to be
+    called on arguments of exactly the same types without the dispatcher: at every call it
+    resolves each argument's type, and for a decision's arguments (the envelope's tuples of
+    some 60 arrays, and named tuples, which take Python's slow path) that costs about
+    5.5 us (a compiled function of the same arguments doing nothing: 9.1 us through the
+    dispatcher, 3.4 us straight). A caller whose argument types can change must not use it:
+    the compiled function trusts its signature. Where the dispatcher ran no overload of
+    exactly these types (it converted one), the dispatcher itself."""
+    try:
+        return kernel.get_overload(tuple(nb.typeof(a) for a in args))
+    except KeyError:
+        return kernel
 
 
 LOOK_AHEAD_STEP_S = 0.5  # RK4 step of the nominal look-ahead (s)
@@ -479,6 +525,9 @@ class SafetyController:
         # a V-free decomposition's decisions with the lead are one compiled call too
         # (_decide_decomposition); the 6D envelope's go call by call
         self._fused = source != "6d" and not self.policy._speed_axis
+        # the compiled decision (kernel, its fixed trailing arguments), bound at the first
+        # decision with the lead (_compiled_decision)
+        self._kernel = self._tail = None
         self.interventions = []
         self.intervening = False
         self._state, self._attitude = np.empty(6), np.empty(4)
@@ -502,20 +551,15 @@ class SafetyController:
             a[2], a[3] = (attitude[2], attitude[3]) if len(attitude) > 2 else (0.0, 0.0)
         if lead and self._present is not None:
             margin = self.policy.evaluated_margin(s)  # the present margin, if worst_wind has just read it
-            p = self.policy
-            p.forget()  # the kernel uses its buffers: no evaluation of them is kept, even if it raises
-            alpha, bank, clear, margin = _decide_energy(
-                s, float(nominal_alpha_rad), float(nominal_bank_rad), a, float(wind_fps[0]), float(wind_fps[1]),
-                threshold, self.intervening, margin is not None, 0.0 if margin is None else margin, self.lead_s,
-                self._loop, self._look_steps, self._look_dt_s, p._fast_vf, p._fast.params, p._pm, p._maps,
-                p._energy, p._work, p._plan, self._envelope._fast_sign, self._present, self._held)
+            self.policy.forget()  # the kernel uses its buffers: no evaluation of them is kept, even if it raises
+            alpha, bank, clear, margin = self._compiled_decision(
+                (s, float(nominal_alpha_rad), float(nominal_bank_rad), a, float(wind_fps[0]), float(wind_fps[1]),
+                 threshold, self.intervening, margin is not None, 0.0 if margin is None else float(margin)))
         elif lead and self._fused:  # a V-free decomposition: the same rule in one compiled call
-            p = self.policy
-            p.forget()  # the kernel uses the Policy's work buffer
-            alpha, bank, clear, margin = _decide_decomposition(
-                s, float(nominal_alpha_rad), float(nominal_bank_rad), a, float(wind_fps[0]), float(wind_fps[1]),
-                threshold, self.lead_s, self._loop, self._look_steps, self._look_dt_s, p._fast_vf, p._slow_vf,
-                p._fast.params, p._slow.params, p._pm, p._maps, p._signs, p._slow_read, p._work)
+            self.policy.forget()  # the kernel uses the Policy's work buffer
+            alpha, bank, clear, margin = self._compiled_decision(
+                (s, float(nominal_alpha_rad), float(nominal_bank_rad), a, float(wind_fps[0]), float(wind_fps[1]),
+                 threshold))
         elif lead:  # the 6D envelope: the same rule, call by call
             margin = self._envelope.margin(s, self._source)  # the present margin, logged
             ahead = predict(self.policy._pm, s, a[0], a[2], a[1], a[3], a[0], a[1], wind_fps[0], wind_fps[1],
@@ -541,6 +585,29 @@ class SafetyController:
         if self.intervening:
             return alpha, bank, True, margin
         return nominal_alpha_rad, nominal_bank_rad, False, margin
+
+    def _compiled_decision(self, head):
+        """The compiled decision (_decide_energy or _decide_decomposition) on head, the
+        arguments that change from one decision to the next, followed by the fixed ones.
+        Bound at the first decision: the kernel and its fixed arguments (the Policy's
+        arrays, final by then) are taken once, the first call goes through numba's
+        dispatcher, and the next ones straight to the compiled function it chose
+        (_direct), every argument's type being the same at every decision: head's are the
+        controller's own buffers, floats and bools."""
+        if self._kernel is not None:
+            return self._kernel(*head, *self._tail)
+        p = self.policy
+        if self._present is not None:
+            kernel, tail = _decide_energy, (self.lead_s, self._loop, self._look_steps, self._look_dt_s, p._fast_vf,
+                                            p._fast.params, p._pm, p._maps, p._energy, p._work, p._plan,
+                                            self._envelope._fast_sign, self._present, self._held)
+        else:
+            kernel, tail = _decide_decomposition, (self.lead_s, self._loop, self._look_steps, self._look_dt_s,
+                                                   p._fast_vf, p._slow_vf, p._fast.params, p._slow.params, p._pm,
+                                                   p._maps, p._signs, p._slow_read, p._work)
+        result = kernel(*head, *tail)
+        self._kernel, self._tail = (_direct(kernel, head + tail) if DIRECT_CALLS else kernel), tail
+        return result
 
     def _nominal_clear(self, state, alpha_rad, bank_rad, wind_fps, threshold):
         """Whether the margin is above threshold where the nominal command held for

@@ -9,6 +9,7 @@ import math
 import sys
 from pathlib import Path
 
+import numba as nb
 import numpy as np
 import pytest
 
@@ -259,6 +260,8 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
     flips, cleared, below = decide_against_the_rule(controller, env, policy, problem, rng, inside,
                                                     (outside, low), (0.06, 0.0), 500)
     assert flips >= 20 and 20 <= cleared <= 480 and below >= 5, (flips, cleared, below)
+    # every decision after the first called the compiled kernel straight (safety._direct)
+    assert not isinstance(controller._kernel, nb.core.dispatcher.Dispatcher), controller._kernel
 
 
 def test_the_value_lands_in_its_own_model_from_inside(small):

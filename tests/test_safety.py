@@ -7,6 +7,7 @@ value function."""
 
 import math
 
+import numba as nb
 import numpy as np
 import pytest
 
@@ -624,6 +625,8 @@ def test_the_controllers_decisions_are_those_of_its_margins(setup, path):
                                                     (pool, _approach_states(problem, rng, 600)),
                                                     (0.1, 0.0), 600)
     assert flips >= 20 and 20 <= cleared <= 580 and below >= 5, (flips, cleared, below)
+    # every decision after the first called the compiled kernel straight (safety._direct)
+    assert not isinstance(controller._kernel, nb.core.dispatcher.Dispatcher), controller._kernel
 
 
 class _Held:
@@ -666,3 +669,23 @@ def test_the_point_mass_check_ends_where_a_flight_in_jsbsim_would(setup):
     assert fly_point_mass(_Held(math.radians(4.0), 0.0), problem, broken, worst_wind=False) == (None, math.inf,
                                                                                                  "non-finite state")
     assert d.why_outside(broken) == "left the flight domain: a non-finite state"
+
+
+def test_direct_is_the_compiled_function_of_exactly_those_types_or_the_dispatcher():
+    """safety._direct: the overload the dispatcher ran for the arguments' own types, which
+    computes what the dispatcher does; where the dispatcher converted the arguments to
+    another overload's types, the dispatcher itself."""
+    from testbed.safety import _direct
+
+    @nb.njit
+    def scaled(x, factors):
+        return x * factors[0] + factors[1]
+
+    factors = (np.array([2.0]), 0.5)
+    assert scaled(1.5, factors) == 3.5
+    straight = _direct(scaled, (1.5, factors))
+    assert not isinstance(straight, nb.core.dispatcher.Dispatcher)
+    assert straight(-4.0, factors) == scaled(-4.0, factors) == -7.5
+    typed = nb.njit("float64(float64)")(lambda x: 2.0 * x)
+    assert typed(3) == 6.0  # an int converted to the float64 overload
+    assert _direct(typed, (3,)) is typed
