@@ -254,9 +254,14 @@ def controller_case(args):
         dispatched = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], c["lead_s"],
                                       c["look_ahead_s"])
         safety.DIRECT_CALLS = False
-        dispatched.decide(0.0, states[0], 0.1, 0.0, (0.1, 0.0), (0.0, 0.0))  # binds its kernel: the dispatcher
-        dispatched.worst_wind(states[0])
-        safety.DIRECT_CALLS = True
+        try:  # its first calls bind its kernels: the dispatchers
+            dispatched.decide(0.0, states[0], 0.1, 0.0, (0.1, 0.0), (0.0, 0.0))
+            dispatched.policy.forget()  # so that worst_wind calls (and binds) its own kernel
+            dispatched.worst_wind(states[0])
+        finally:
+            safety.DIRECT_CALLS = True
+        bound = list(dispatched.policy._entries.values()) + [dispatched._kernel]
+        assert all(isinstance(k, nb.core.dispatcher.Dispatcher) for k in bound if k is not None), bound
         direct, through = per_call_us(lambda s: controller.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0)),
                                       lambda s: dispatched.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0)))
         result["decision_direct_alternating_us"] = round(direct, 2)
@@ -266,8 +271,9 @@ def controller_case(args):
         result["worst_wind_dispatched_us"] = round(through, 2)
     if controller._fused:
         # a V-free decomposition: its baseline in the same run, the same rule call by call
-        # from Python (the 6D envelope's path; stop 29's for every V-free envelope), the
-        # two alternating state by state
+        # from Python (the 6D envelope's path; stop 29's for every V-free envelope, whose
+        # calls went through numba's dispatcher: since stop 31 they are made straight, so
+        # decision_call_by_call_us is not stop 30's), the two alternating state by state
         baseline = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], c["lead_s"],
                                     c["look_ahead_s"])
         baseline._fused = False
@@ -283,6 +289,8 @@ def controller_case(args):
         flown = envelope.energy_read_args(env, tabled=False)
         baseline = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], c["lead_s"],
                                     c["look_ahead_s"])
+        # swapped before any call: the kernels bind (safety._direct) on the flown arguments
+        assert not baseline.policy._entries and baseline._kernel is None
         baseline.policy._energy = flown
         result["decision_flown_descents_us"] = round(per_call_us(
             lambda s: baseline.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0))), 2)

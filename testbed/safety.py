@@ -55,8 +55,9 @@ lead, a decision evaluates the present margin in full (it is logged) and asks of
 predicted and look-ahead states only whether their margin is above the threshold; the
 predicted state's command is evaluated only where the controller flies. On an
 energy-aware envelope the whole decision is one compiled call (_decide_energy: numba's
-dispatch over the envelope's arrays costs about 5 us a call, and since stop 31 every
-kernel after its first call is called straight, without it: _direct), its "above the threshold?"
+dispatch over the envelope's arrays costs about 5 us a call, and since stop 31 the
+decision's and the Policy's kernels are called straight after their first call, without
+it: _direct; the small _worst_wind and the 6D path's calls still go through it), its "above the threshold?"
 readings stop at the first pseudo-control that proves it (Policy.margin_exceeds and
 Envelope.margin_exceeds make the same test of one state), the predicted state is read in
 full at once while the controller flies (it most often flies on), and the present,
