@@ -260,8 +260,8 @@ def controller_case(args):
             dispatched.worst_wind(states[0])
         finally:
             safety.DIRECT_CALLS = True
-        bound = list(dispatched.policy._entries.values()) + [dispatched._kernel]
-        assert all(isinstance(k, nb.core.dispatcher.Dispatcher) for k in bound if k is not None), bound
+        bound = list(dispatched.policy._entries.values())
+        assert all(isinstance(k, nb.core.dispatcher.Dispatcher) for k in bound), bound
         direct, through = per_call_us(lambda s: controller.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0)),
                                       lambda s: dispatched.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0)))
         result["decision_direct_alternating_us"] = round(direct, 2)
@@ -290,7 +290,7 @@ def controller_case(args):
         baseline = SafetyController(env, problem, c["margin"], c["hysteresis"], c["source"], c["lead_s"],
                                     c["look_ahead_s"])
         # swapped before any call: the kernels bind (safety._direct) on the flown arguments
-        assert not baseline.policy._entries and baseline._kernel is None
+        assert not baseline.policy._entries and baseline._tail is None
         baseline.policy._energy = flown
         result["decision_flown_descents_us"] = round(per_call_us(
             lambda s: baseline.decide(0.0, s, 0.1, 0.0, (0.1, 0.0), (0.0, 0.0))), 2)

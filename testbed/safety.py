@@ -423,8 +423,9 @@ def optimal_command(envelope, problem, state6, source="decomposition"):
     return alpha, bank
 
 
-# False: the kernels bound from then on (a Policy's or a SafetyController's, at their
-# first call) stay behind numba's dispatcher: _direct's baseline in benchmarks/bench_sim.py
+# False: the kernels a Policy binds from then on (at their first call, Policy._compiled;
+# its SafetyController's decision among them) stay behind numba's dispatcher: _direct's
+# baseline in benchmarks/bench_sim.py
 DIRECT_CALLS = True
 
 
@@ -526,9 +527,9 @@ class SafetyController:
         # a V-free decomposition's decisions with the lead are one compiled call too
         # (_decide_decomposition); the 6D envelope's go call by call
         self._fused = source != "6d" and not self.policy._speed_axis
-        # the compiled decision (kernel, its fixed trailing arguments), bound at the first
+        # the compiled decision (kernel, its fixed trailing arguments), taken at the first
         # decision with the lead (_compiled_decision)
-        self._kernel = self._tail = None
+        self._decision = self._tail = None
         self.interventions = []
         self.intervening = False
         self._state, self._attitude = np.empty(6), np.empty(4)
@@ -589,26 +590,22 @@ class SafetyController:
 
     def _compiled_decision(self, head):
         """The compiled decision (_decide_energy or _decide_decomposition) on head, the
-        arguments that change from one decision to the next, followed by the fixed ones.
-        Bound at the first decision: the kernel and its fixed arguments (the Policy's
-        arrays, final by then) are taken once, the first call goes through numba's
-        dispatcher, and the next ones straight to the compiled function it chose
-        (_direct), every argument's type being the same at every decision: head's are the
-        controller's own buffers, floats and bools."""
-        if self._kernel is not None:
-            return self._kernel(*head, *self._tail)
-        p = self.policy
-        if self._present is not None:
-            kernel, tail = _decide_energy, (self.lead_s, self._loop, self._look_steps, self._look_dt_s, p._fast_vf,
-                                            p._fast.params, p._pm, p._maps, p._energy, p._work, p._plan,
-                                            self._envelope._fast_sign, self._present, self._held)
-        else:
-            kernel, tail = _decide_decomposition, (self.lead_s, self._loop, self._look_steps, self._look_dt_s,
-                                                   p._fast_vf, p._slow_vf, p._fast.params, p._slow.params, p._pm,
-                                                   p._maps, p._signs, p._slow_read, p._work)
-        result = kernel(*head, *tail)
-        self._kernel, self._tail = (_direct(kernel, head + tail) if DIRECT_CALLS else kernel), tail
-        return result
+        arguments that change from one decision to the next, followed by the fixed ones,
+        through the Policy's Policy._compiled (straight to the compiled function after the
+        first call). The kernel and its fixed arguments (the Policy's arrays, final by then)
+        are taken at the first decision; head's are the controller's own buffers, floats
+        and bools, of the same types at every decision."""
+        if self._tail is None:
+            p = self.policy
+            if self._present is not None:
+                self._decision, self._tail = _decide_energy, (
+                    self.lead_s, self._loop, self._look_steps, self._look_dt_s, p._fast_vf, p._fast.params, p._pm,
+                    p._maps, p._energy, p._work, p._plan, self._envelope._fast_sign, self._present, self._held)
+            else:
+                self._decision, self._tail = _decide_decomposition, (
+                    self.lead_s, self._loop, self._look_steps, self._look_dt_s, p._fast_vf, p._slow_vf,
+                    p._fast.params, p._slow.params, p._pm, p._maps, p._signs, p._slow_read, p._work)
+        return self.policy._compiled(self._decision, head + self._tail)
 
     def _nominal_clear(self, state, alpha_rad, bank_rad, wind_fps, threshold):
         """Whether the margin is above threshold where the nominal command held for

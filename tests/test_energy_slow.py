@@ -261,7 +261,9 @@ def test_the_controllers_decisions_are_those_of_its_margins(small):
                                                     (outside, low), (0.06, 0.0), 500)
     assert flips >= 20 and 20 <= cleared <= 480 and below >= 5, (flips, cleared, below)
     # every decision after the first called the compiled kernel straight (safety._direct)
-    assert not isinstance(controller._kernel, nb.core.dispatcher.Dispatcher), controller._kernel
+    from testbed.safety import _decide_energy
+    decision = controller.policy._entries[_decide_energy]
+    assert not isinstance(decision, nb.core.dispatcher.Dispatcher), decision
 
 
 def test_the_value_lands_in_its_own_model_from_inside(small):

@@ -626,7 +626,9 @@ def test_the_controllers_decisions_are_those_of_its_margins(setup, path):
                                                     (0.1, 0.0), 600)
     assert flips >= 20 and 20 <= cleared <= 580 and below >= 5, (flips, cleared, below)
     # every decision after the first called the compiled kernel straight (safety._direct)
-    assert not isinstance(controller._kernel, nb.core.dispatcher.Dispatcher), controller._kernel
+    from testbed.safety import _decide_decomposition
+    decision = controller.policy._entries[_decide_decomposition]
+    assert not isinstance(decision, nb.core.dispatcher.Dispatcher), decision
 
 
 class _Held:
