@@ -1,5 +1,6 @@
 """Simulation speed: raw JSBSim steps of the RLV, the wrapper's stepping, and the
-point-mass right-hand side, measured side by side in one run.
+point-mass right-hand side and RK4 step (against its per-stage baseline), measured side by
+side in one run.
 
     python benchmarks/bench_sim.py --json
 
@@ -16,7 +17,7 @@ import time
 import numba as nb
 import numpy as np
 
-from testbed.pointmass import make_params, rhs, rhs_batch, derivatives
+from testbed.pointmass import derivatives, make_params, rhs, rhs_batch, rk4_step
 from testbed.sim import RLVSim
 from testbed.units import FPS_PER_KT
 from testbed.vehicle import load_vehicle
@@ -55,6 +56,60 @@ def _rhs_loop(p, state, n):
         d = derivatives(p, state[0], state[3], state[4] + 1e-9 * k, state[5], 0.1, 0.2, -5.0, 3.0)
         acc += d[3]
     return acc
+
+
+@nb.njit(cache=True)
+def _rk4_per_stage(p, state, alpha, bank, wx, wy, dt):
+    """The baseline of rk4_step: the same classical RK4 step with `derivatives` at every
+    stage, which locates the aero tables' alpha cell and takes the bank's cos and sin each
+    time (rk4_step before stop 32 did so; it now computes them once per step)."""
+    h, V, gamma, psi = state[0], state[3], state[4], state[5]
+    half = 0.5 * dt
+    a1, b1, c1, d1, e1, f1 = derivatives(p, h, V, gamma, psi, alpha, bank, wx, wy)
+    a2, b2, c2, d2, e2, f2 = derivatives(p, h + half * a1, V + half * d1, gamma + half * e1, psi + half * f1,
+                                         alpha, bank, wx, wy)
+    a3, b3, c3, d3, e3, f3 = derivatives(p, h + half * a2, V + half * d2, gamma + half * e2, psi + half * f2,
+                                         alpha, bank, wx, wy)
+    a4, b4, c4, d4, e4, f4 = derivatives(p, h + dt * a3, V + dt * d3, gamma + dt * e3, psi + dt * f3,
+                                         alpha, bank, wx, wy)
+    w = dt / 6.0
+    out = np.empty(6)
+    out[0] = h + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    out[1] = state[1] + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+    out[2] = state[2] + w * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+    out[3] = V + w * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+    out[4] = gamma + w * (e1 + 2.0 * e2 + 2.0 * e3 + e4)
+    out[5] = psi + w * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
+    return out
+
+
+@nb.njit(cache=True)
+def _rk4_loop(p, state, n, per_stage):
+    """n RK4 steps of 0.05 s from state (each from the same state, the alpha moved a little
+    so that nothing is hoisted out of the loop); returns a sum, so that none is skipped."""
+    acc = 0.0
+    for k in range(n):
+        alpha = 0.1 + 1e-9 * k
+        s = (_rk4_per_stage(p, state, alpha, 0.2, -5.0, 3.0, 0.05) if per_stage
+             else rk4_step(p, state, alpha, 0.2, -5.0, 3.0, 0.05))
+        acc += s[4]
+    return acc
+
+
+def bench_rk4(n, repeats):
+    """RK4 steps per second, rk4_step and its per-stage baseline (_rk4_per_stage) in a
+    compiled loop, alternating repeat by repeat; their results checked equal first."""
+    params, state = make_params(load_vehicle()), np.array(STATE0)
+    assert np.array_equal(rk4_step(params, state, 0.1, 0.2, -5.0, 3.0, 0.05),
+                          _rk4_per_stage(params, state, 0.1, 0.2, -5.0, 3.0, 0.05))
+    _rk4_loop(params, state, 10, False), _rk4_loop(params, state, 10, True)
+    rates = {False: [], True: []}
+    for _ in range(repeats):
+        for per_stage in (False, True):
+            t0 = time.perf_counter()
+            _rk4_loop(params, state, n, per_stage)
+            rates[per_stage].append(n / (time.perf_counter() - t0))
+    return statistics.median(rates[False]), statistics.median(rates[True])
 
 
 def bench_pointmass(n_single, n_batch, repeats):
@@ -321,6 +376,7 @@ def main():
     raw = bench_steps(args.steps, args.repeats, raw=True)
     wrapped = bench_steps(args.steps, args.repeats, raw=False)
     single_numba, single_python, batch = bench_pointmass(2_000_000, 1_000_000, args.repeats)
+    rk4, rk4_per_stage = bench_rk4(500_000, args.repeats)
     result = {
         "case": "sim",
         "jsbsim_raw_steps_per_second": round(raw),
@@ -329,6 +385,8 @@ def main():
         "pointmass_rhs_per_second_single_numba": round(single_numba),
         "pointmass_rhs_per_second_single_python_call": round(single_python),
         "pointmass_rhs_per_second_vectorised": round(batch),
+        "pointmass_rk4_steps_per_second": round(rk4),
+        "pointmass_rk4_per_stage_baseline_steps_per_second": round(rk4_per_stage),
         "numba_threads": nb.get_num_threads(),
         "repeats": args.repeats,
         "statistic": "median",

@@ -45,7 +45,21 @@ def _bilinear(table, i, fi, j, fj):
 def coefficients(alpha_rad, mach, alpha_bp_deg, mach_bp, CL, CD):
     """(C_L, C_D) at angle of attack alpha_rad (rad) and Mach number, from tables over
     alpha_bp_deg (deg) x mach_bp, clamped at the table edges."""
-    i, fi = segment(alpha_bp_deg, alpha_rad * DEG_PER_RAD)
+    i, fi = alpha_cell(alpha_rad, alpha_bp_deg)
+    return coefficients_in_cell(i, fi, mach, mach_bp, CL, CD)
+
+
+@nb.njit(cache=True)
+def alpha_cell(alpha_rad, alpha_bp_deg):
+    """The tables' alpha cell (i, f) of alpha_rad (rad), segment's: located once where
+    alpha is held over many lookups (an RK4 step's four stages)."""
+    return segment(alpha_bp_deg, alpha_rad * DEG_PER_RAD)
+
+
+@nb.njit(cache=True)
+def coefficients_in_cell(i, fi, mach, mach_bp, CL, CD):
+    """(C_L, C_D) at the alpha cell (i, fi) (alpha_cell) and Mach number: coefficients'
+    values, bit for bit."""
     j, fj = segment(mach_bp, mach)
     return _bilinear(CL, i, fi, j, fj), _bilinear(CD, i, fi, j, fj)
 

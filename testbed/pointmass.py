@@ -29,7 +29,8 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from testbed.aero import alpha_for_lift_coefficient, coefficients, coefficients_for_lift
+from testbed.aero import (alpha_cell, alpha_for_lift_coefficient, coefficients, coefficients_for_lift,
+                         coefficients_in_cell)
 from testbed.atmosphere import (density_speed_of_sound, exponential_density_speed_of_sound,
                                 gravity_fps2)
 from testbed.errors import InputError
@@ -139,15 +140,34 @@ def alpha_for_lift(p, h, V, lift_per_mass, alpha_lo, alpha_hi):
 def derivatives(p, h, V, gamma, psi, alpha, bank, wx, wy):
     """(h', x', y', V', gamma', psi') in ft/s, ft/s, ft/s, ft/s^2, rad/s, rad/s. x and y
     do not enter the dynamics, so they are not arguments. No allocation: for kernels."""
-    l_m, d_m, g = lift_drag_gravity(p, h, V, alpha)
+    return derivatives_held(p, held_controls(p, alpha, bank), h, V, gamma, psi, wx, wy)
+
+
+@nb.njit(cache=True)
+def held_controls(p, alpha, bank):
+    """What the derivatives take from the controls alpha and bank (rad) alone: the aero
+    tables' alpha cell and cos, sin of the bank, computed once while the controls are held
+    (the four stages of an RK4 step, a look-ahead's steps)."""
+    i, fi = alpha_cell(alpha, p.alpha_bp_deg)
+    return i, fi, math.cos(bank), math.sin(bank)
+
+
+@nb.njit(cache=True)
+def derivatives_held(p, held, h, V, gamma, psi, wx, wy):
+    """derivatives at the controls of held (held_controls), bit for bit."""
+    i, fi, cos_bank, sin_bank = held
+    rho, a, g = air_at(p, h)
+    cl, cd = coefficients_in_cell(i, fi, V / a, p.mach_bp, p.CL, p.CD)
+    q_s_over_m = 0.5 * rho * V * V * p.S_over_m
+    l_m, d_m = q_s_over_m * cl, q_s_over_m * cd
     sg, cg = math.sin(gamma), math.cos(gamma)
     v_cg = V * cg
     return (V * sg,
             v_cg * math.cos(psi) + wx,
             v_cg * math.sin(psi) + wy,
             -d_m - g * sg,
-            (l_m * math.cos(bank) - g * cg) / V,
-            l_m * math.sin(bank) / v_cg)
+            (l_m * cos_bank - g * cg) / V,
+            l_m * sin_bank / v_cg)
 
 
 @nb.njit(cache=True)
@@ -175,26 +195,45 @@ def rhs_batch(p, states, controls, winds):
 @nb.njit(cache=True)
 def rk4_step(p, state, alpha, bank, wx, wy, dt):
     """One classical Runge-Kutta step of dt seconds with controls and wind held: a new (6,)
-    state. The stages are scalars (x and y do not enter the dynamics), so that the one
-    allocation is the result: the controller's predictions take 12 to 18 steps a decision."""
-    h, V, gamma, psi = state[0], state[3], state[4], state[5]
-    half = 0.5 * dt
-    a1, b1, c1, d1, e1, f1 = derivatives(p, h, V, gamma, psi, alpha, bank, wx, wy)
-    a2, b2, c2, d2, e2, f2 = derivatives(p, h + half * a1, V + half * d1, gamma + half * e1, psi + half * f1,
-                                         alpha, bank, wx, wy)
-    a3, b3, c3, d3, e3, f3 = derivatives(p, h + half * a2, V + half * d2, gamma + half * e2, psi + half * f2,
-                                         alpha, bank, wx, wy)
-    a4, b4, c4, d4, e4, f4 = derivatives(p, h + dt * a3, V + dt * d3, gamma + dt * e3, psi + dt * f3,
-                                         alpha, bank, wx, wy)
-    w = dt / 6.0
+    state, the one allocation (rk4_scalars)."""
+    return rk4_held(p, state, alpha, bank, wx, wy, dt, 1)
+
+
+@nb.njit(cache=True)
+def rk4_held(p, state, alpha, bank, wx, wy, dt, steps):
+    """`steps` RK4 steps of dt seconds with the controls and wind held: a new (6,) state,
+    rk4_step's repeated bit for bit, the controls' part of the derivatives computed once
+    (held_controls) and one allocation (the controller's look-ahead)."""
+    held = held_controls(p, alpha, bank)
+    h, x, y, V, gamma, psi = state[0], state[1], state[2], state[3], state[4], state[5]
+    for _ in range(steps):
+        h, x, y, V, gamma, psi = rk4_scalars(p, held, h, x, y, V, gamma, psi, wx, wy, dt)
     out = np.empty(6)
-    out[0] = h + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-    out[1] = state[1] + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-    out[2] = state[2] + w * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
-    out[3] = V + w * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-    out[4] = gamma + w * (e1 + 2.0 * e2 + 2.0 * e3 + e4)
-    out[5] = psi + w * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
+    out[0], out[1], out[2], out[3], out[4], out[5] = h, x, y, V, gamma, psi
     return out
+
+
+@nb.njit(cache=True)
+def rk4_scalars(p, held, h, x, y, V, gamma, psi, wx, wy, dt):
+    """One classical RK4 step of dt seconds of the state (h, x, y, V, gamma, psi) as
+    scalars, at the controls of held (held_controls) and the wind held: the new state as
+    a tuple, nothing allocated (the controller's predictions take 12 to 18 steps a
+    decision)."""
+    half = 0.5 * dt
+    a1, b1, c1, d1, e1, f1 = derivatives_held(p, held, h, V, gamma, psi, wx, wy)
+    a2, b2, c2, d2, e2, f2 = derivatives_held(p, held, h + half * a1, V + half * d1, gamma + half * e1,
+                                              psi + half * f1, wx, wy)
+    a3, b3, c3, d3, e3, f3 = derivatives_held(p, held, h + half * a2, V + half * d2, gamma + half * e2,
+                                              psi + half * f2, wx, wy)
+    a4, b4, c4, d4, e4, f4 = derivatives_held(p, held, h + dt * a3, V + dt * d3, gamma + dt * e3, psi + dt * f3,
+                                              wx, wy)
+    w = dt / 6.0
+    return (h + w * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+            x + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4),
+            y + w * (c1 + 2.0 * c2 + 2.0 * c3 + c4),
+            V + w * (d1 + 2.0 * d2 + 2.0 * d3 + d4),
+            gamma + w * (e1 + 2.0 * e2 + 2.0 * e3 + e4),
+            psi + w * (f1 + 2.0 * f2 + 2.0 * f3 + f4))
 
 
 @nb.njit(cache=True)

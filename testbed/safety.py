@@ -75,7 +75,7 @@ import numba as nb
 import numpy as np
 
 from testbed.envelope import pseudo_controls
-from testbed.pointmass import alpha_for_lift, lift_drag_gravity, rk4_step
+from testbed.pointmass import alpha_for_lift, held_controls, lift_drag_gravity, rk4_held, rk4_scalars, rk4_step
 from testbed.queries import flare_margin, lookup, lookup_args, slow_plan, slow_value, stretch
 from testbed.rlv_systems import FastRLV, SlowRLV, _bank_best, _fast_optimal_control, _slow_optimal_control, candidate_alphas
 from testbed.stretch import to_physical
@@ -462,6 +462,7 @@ def predict(pm, state, alpha, alpha_rate, bank, bank_rate, alpha_cmd, bank_cmd, 
     two half steps (semi-implicit Euler) per step."""
     n = max(1, int(math.ceil(lead_s / PREDICTION_STEP_S - 1e-9)))
     dt = lead_s / n
+    h, x, y, V, gamma, psi = state[0], state[1], state[2], state[3], state[4], state[5]
     for _ in range(n):
         alpha_mid, bank_mid = alpha, bank
         for half in range(2):
@@ -473,8 +474,11 @@ def predict(pm, state, alpha, alpha_rate, bank, bank_rate, alpha_cmd, bank_cmd, 
             bank += bank_rate * 0.5 * dt
             if half == 0:
                 alpha_mid, bank_mid = alpha, bank
-        state = rk4_step(pm, state, alpha_mid, bank_mid, wx, wy, dt)
-    return state
+        h, x, y, V, gamma, psi = rk4_scalars(pm, held_controls(pm, alpha_mid, bank_mid), h, x, y, V, gamma, psi, wx,
+                                             wy, dt)
+    out = np.empty(6)
+    out[0], out[1], out[2], out[3], out[4], out[5] = h, x, y, V, gamma, psi
+    return out
 
 
 class SafetyController:
@@ -542,7 +546,7 @@ class SafetyController:
         alpha_rate, bank_rate) with the inner loop's rates in rad/s (0 when left out), and
         wind_fps its wind (W_x, W_y), for the lead (class docstring)."""
         s = self._state
-        s[0], s[1], s[2], s[3], s[4], s[5] = state6
+        s[:] = state6  # one copy: unpacking the array costs 0.8 us more
         # the threshold that applies now: taking over below margin, handing back above
         # margin + hysteresis; the controller flies (or goes on flying) unless the margin
         # is above it (NaN, an unknown value, is not trusted)
@@ -611,14 +615,15 @@ class SafetyController:
         """Whether the margin is above threshold where the nominal command held for
         look_ahead_s from state takes the point mass (False off the grids, below the runway
         among them)."""
-        for _ in range(self._look_steps):
-            state = rk4_step(self.policy._pm, state, alpha_rad, bank_rad, wind_fps[0], wind_fps[1], self._look_dt_s)
+        if self._look_steps > 0:
+            state = rk4_held(self.policy._pm, state, alpha_rad, bank_rad, wind_fps[0], wind_fps[1], self._look_dt_s,
+                             self._look_steps)
         return self._envelope.margin_exceeds(state, threshold, self._source)
 
     def worst_wind(self, state6):
         """(W_x, W_y) ft/s inside the envelope's wind bound at h, minimising the margin."""
         s = self._state
-        s[0], s[1], s[2], s[3], s[4], s[5] = state6
+        s[:] = state6
         return self.policy.worst_wind(s)
 
 
@@ -640,9 +645,7 @@ def _decide_decomposition(state, nominal_alpha, nominal_bank, attitude, wx, wy, 
     clear = margin > threshold and _decomposition_margins(ahead, fast_vf, slow_vf, pm, maps, signs, slow_read,
                                                           alpha_hi, work)[0] > threshold
     if clear and steps > 0:  # the nominal command held from the predicted state
-        look = ahead
-        for _ in range(steps):
-            look = rk4_step(pm, look, nominal_alpha, nominal_bank, wx, wy, dt_s)
+        look = rk4_held(pm, ahead, nominal_alpha, nominal_bank, wx, wy, dt_s, steps)
         clear = _decomposition_margins(look, fast_vf, slow_vf, pm, maps, signs, slow_read, alpha_hi,
                                        work)[0] > threshold
     if clear:
@@ -659,8 +662,7 @@ def _held_margin_exceeds(pm, state, alpha, bank, wx, wy, steps, dt_s, fast_sign,
     is the point mass `steps` RK4 steps of dt_s (s) on from state holding alpha and bank
     (rad) in the wind (wx, wy) ft/s: the nominal look-ahead (SafetyController) in one
     compiled call instead of steps + 1 from Python (the same steps and the same reading)."""
-    for _ in range(steps):
-        state = rk4_step(pm, state, alpha, bank, wx, wy, dt_s)
+    state = rk4_held(pm, state, alpha, bank, wx, wy, dt_s, steps)
     return margin_one(state, fast_sign, energy, work, plan, threshold) > threshold
 
 

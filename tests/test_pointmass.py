@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 from testbed.aero import coefficients
 from testbed.atmosphere import density_speed_of_sound, gravity_fps2
 from testbed.errors import InputError
-from testbed.pointmass import (lift_drag_gravity, make_params, rhs, rhs_batch, rk4_step,
-                               simulate)
+from testbed.pointmass import (derivatives, lift_drag_gravity, make_params, rhs, rhs_batch, rk4_held,
+                               rk4_step, simulate)
 from testbed.units import RAD_PER_DEG as D2R
 from testbed.vehicle import default_vehicle_path, load_vehicle
 
@@ -209,6 +209,43 @@ def test_energy_balance_along_a_trajectory():
     lost = np.sum(0.5 * (drag_power[1:] + drag_power[:-1]) * np.diff(t))
     assert energy[0] - energy[-1] == pytest.approx(lost, rel=1e-6)
     assert lost > 0.1 * energy[0]       # a real glide, not a trivial one
+
+
+def _equations(p, state, alpha, bank, wx, wy):
+    """The module docstring's equations in Python, from lift_drag_gravity (the aero lookup
+    with the alpha cell located at every call): the reference for the held-controls path."""
+    h, _x, _y, V, gamma, psi = (float(v) for v in state)
+    lift, drag, g = lift_drag_gravity(p, h, V, alpha)
+    return (V * math.sin(gamma), V * math.cos(gamma) * math.cos(psi) + wx, V * math.cos(gamma) * math.sin(psi) + wy,
+            -drag - g * math.sin(gamma), (lift * math.cos(bank) - g * math.cos(gamma)) / V,
+            lift * math.sin(bank) / (V * math.cos(gamma)))
+
+
+def _classical_rk4(p, state, alpha, bank, wx, wy, dt):
+    k1 = np.array(_equations(p, state, alpha, bank, wx, wy))
+    k2 = np.array(_equations(p, state + 0.5 * dt * k1, alpha, bank, wx, wy))
+    k3 = np.array(_equations(p, state + 0.5 * dt * k2, alpha, bank, wx, wy))
+    k4 = np.array(_equations(p, state + dt * k3, alpha, bank, wx, wy))
+    return state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def test_the_held_controls_path_is_the_equations_and_rk4_bit_for_bit():
+    """derivatives, rk4_step and rk4_held locate the aero tables' alpha cell and take the
+    bank's cos and sin once while the controls are held (pointmass.held_controls); their
+    results must be the plain equations' and the classical RK4's exactly, and rk4_held's n
+    steps the n rk4_steps chained."""
+    rng = np.random.default_rng(31)
+    states, controls, winds = _random_states(rng, 300)
+    controls[:40, 0] = rng.uniform(-10.0, 30.0, 40) * D2R  # beyond the table's alpha ends too
+    for s, (alpha, bank), (wx, wy) in zip(states, controls, winds):
+        got = derivatives(P, s[0], s[3], s[4], s[5], alpha, bank, wx, wy)
+        assert got == _equations(P, s, alpha, bank, wx, wy)
+        step = rk4_step(P, s, alpha, bank, wx, wy, 0.05)
+        np.testing.assert_array_equal(step, _classical_rk4(P, s, alpha, bank, wx, wy, 0.05))
+        chained = s
+        for _ in range(6):
+            chained = rk4_step(P, chained, alpha, bank, wx, wy, 0.5)
+        np.testing.assert_array_equal(rk4_held(P, s, alpha, bank, wx, wy, 0.5, 6), chained)
 
 
 def test_simulate_rejects_bad_arguments():
