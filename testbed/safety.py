@@ -546,6 +546,7 @@ class SafetyController:
         alpha_rate, bank_rate) with the inner loop's rates in rad/s (0 when left out), and
         wind_fps its wind (W_x, W_y), for the lead (class docstring)."""
         s = self._state
+        _six(state6)
         s[:] = state6  # one copy: unpacking the array costs 0.8 us more
         # the threshold that applies now: taking over below margin, handing back above
         # margin + hysteresis; the controller flies (or goes on flying) unless the margin
@@ -623,8 +624,15 @@ class SafetyController:
     def worst_wind(self, state6):
         """(W_x, W_y) ft/s inside the envelope's wind bound at h, minimising the margin."""
         s = self._state
+        _six(state6)
         s[:] = state6
         return self.policy.worst_wind(s)
+
+
+def _six(state6):
+    """Raise unless state6 holds six values (a slice assignment would spread fewer)."""
+    if len(state6) != 6:
+        raise ValueError(f"state must be (h, x, y, V, gamma, psi): six values, got {len(state6)}")
 
 
 @nb.njit(cache=True)

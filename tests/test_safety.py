@@ -541,6 +541,56 @@ def test_the_prediction_is_the_point_mass_flown_with_the_inner_loop(setup):
     assert np.all(worst <= [0.3, 0.3, 0.3, 0.4, 3e-3, 3e-3]), worst
 
 
+def test_the_controller_refuses_a_state_without_six_values(setup):
+    """decide and worst_wind copy the state into their buffer in one slice assignment,
+    which would spread one value over all six: a state of another length is an error."""
+    env, problem, _policy = setup
+    controller = SafetyController(env, problem, 0.05, 0.02)
+    for bad in (np.zeros(5), np.zeros((1, 6)), [1000.0]):
+        with pytest.raises(ValueError, match="six values"):
+            controller.decide(0.0, bad, 0.1, 0.0)
+        with pytest.raises(ValueError, match="six values"):
+            controller.worst_wind(bad)
+    with pytest.raises(TypeError):
+        controller.decide(0.0, 1000.0, 0.1, 0.0)
+
+
+def test_the_prediction_on_scalars_is_its_scheme_flown_by_rk4_step():
+    """safety.predict runs its RK4 steps on scalars (pointmass.rk4_scalars, the held
+    controls located once a step); its scheme written out in Python with rk4_step (each
+    step at the attitude of its middle, from two semi-implicit Euler half steps of the inner
+    loop) must give the same state to the bit."""
+    from testbed.pointmass import make_params, rk4_step
+    from testbed.safety import PREDICTION_STEP_S
+    from testbed.vehicle import load_vehicle
+
+    vehicle = load_vehicle()
+    pm, loop = make_params(vehicle, runway_elevation_ft=15.0), np.array(vehicle.attitude_loop)
+    k_a, c_a, max_a, k_m, c_m, max_m = loop
+    rng = np.random.default_rng(41)
+    for lead in (0.6, 0.33, 1.0):
+        for _ in range(30):
+            s = np.array([rng.uniform(0.0, 4000.0), rng.uniform(-16000.0, 4000.0), rng.uniform(-6000.0, 6000.0),
+                          rng.uniform(250.0, 420.0), rng.uniform(-0.4, 0.05), rng.uniform(-math.pi, math.pi)])
+            a, a_rate, b, b_rate = rng.uniform(-0.05, 0.4), rng.uniform(-0.5, 0.5), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)
+            a_cmd, b_cmd, wx, wy = rng.uniform(-0.05, 0.4), rng.uniform(-1.0, 1.0), *rng.uniform(-30.0, 30.0, 2)
+            got = predict(pm, s, a, a_rate, b, b_rate, a_cmd, b_cmd, wx, wy, lead, loop)
+            n = max(1, math.ceil(lead / PREDICTION_STEP_S - 1e-9))
+            dt, state = lead / n, s
+            for _step in range(n):
+                for half in range(2):
+                    accel = min(max(k_a * (a_cmd - a) - c_a * a_rate, -max_a), max_a)
+                    a_rate += accel * 0.5 * dt
+                    a += a_rate * 0.5 * dt
+                    accel = min(max(k_m * (b_cmd - b) - c_m * b_rate, -max_m), max_m)
+                    b_rate += accel * 0.5 * dt
+                    b += b_rate * 0.5 * dt
+                    if half == 0:
+                        a_mid, b_mid = a, b
+                state = rk4_step(pm, state, a_mid, b_mid, wx, wy, dt)
+            np.testing.assert_array_equal(got, state)
+
+
 def test_the_prediction_follows_jsbsim_where_the_attitude_held_does_not():
     """The lead's prediction against JSBSim itself: 0.3 s into a step of the commands, the
     state 0.6 s later from the actual attitude and the inner loop's rates (Sample.alpha_rate,
