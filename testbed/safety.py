@@ -623,10 +623,8 @@ class SafetyController:
 
     def worst_wind(self, state6):
         """(W_x, W_y) ft/s inside the envelope's wind bound at h, minimising the margin."""
-        s = self._state
         _six(state6)
-        s[:] = state6
-        return self.policy.worst_wind(s)
+        return self.policy.worst_wind(state6)  # it copies the state into its own buffer
 
 
 def _six(state6):
