@@ -9,8 +9,9 @@ missing from `OUT/results.sqlite` is flown: in this process (workers=1), in loca
 processes (forked from a forkserver that imported their modules while the parent loaded
 the envelope, else spawned; one numba and OpenMP thread each, the scenario loaded once per worker
 and the envelope mapped from OUT/envelope.npz, its pages shared), or on a Dask cluster
-(the scenario object and the envelope file's bytes are sent to the workers, which need
-only the installed package and the vehicle folder at the same path). The parent commits
+(the scenario object, its wind profile read and its digest taken at load, and the
+envelope file's bytes are sent to the workers, which need only the installed package and
+the vehicle folder at the same path). The parent commits
 each row as its run completes, appends the run to the campaign's rerun recording, and
 prints a progress line with the run's result. Each run's MCAP log is written by the
 worker that flew it, under `OUT/runs/` (on a cluster: a folder the workers can write,
@@ -137,8 +138,8 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     progress = progress or _stderr
     scenario_path = Path(scenario_path)
     scn = scenario_mod.load(scenario_path)
-    text = scenario_path.read_text(encoding="utf-8")
-    sha = hashlib.sha256(text.encode()).hexdigest()
+    scenario_mod.check_initial_box(scn)  # before the envelope, which may take minutes
+    text, sha = scenario_path.read_text(encoding="utf-8"), scn.sha256
     out_dir = Path(out_dir) if out_dir is not None else Path("runs") / scn.name
     previous = _check_out_dir(out_dir, scenario_path, sha, resume)
     if workers is not None and workers < 1:
@@ -206,7 +207,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
                     pool = _Pool(local_workers, scn, env, env_path, out_dir, todo, progress,
                                  verified)
                 if scn.raw["logging"]["rerun"] and todo:
-                    rerun_log = _Recording(out_dir, scn, env)
+                    rerun_log = _Recording(out_dir, scn, env, store.campaign(), done)
 
                 def finished(row, record):
                     with _atomic():  # a signal waits until the row and its rerun entry are both stored
@@ -285,12 +286,21 @@ class _Recording:
     campaign.rrd, then campaign-2.rrd, campaign-3.rrd, ... (a resumed campaign goes on
     with the next free number). rerun's SDK keeps memory for much of what one file was
     sent until it is closed (rerun-sdk 0.41; rerun issue 12623), so one file for a long
-    campaign would make this process grow without bound."""
+    campaign would make this process grow without bound. The files share one rerun
+    recording id, derived from the campaign's store row (scenario digest and start time),
+    and each file's layout lists every run stored so far (stored: the run indices already
+    in the store, for a resumed campaign), so that `rerun campaign*.rrd` shows the
+    campaign as one recording. Rows are decimated as the MCAP logs are ([logging]
+    every_steps)."""
 
-    def __init__(self, out_dir, scn, env):
+    def __init__(self, out_dir, scn, env, campaign_row, stored):
         from testbed.report import envelope_profile_strips
         self.out_dir, self.box_ft = out_dir, scn.raw["touchdown"]["half_length_ft"]
         self.strips = envelope_profile_strips(env, scn.raw["flight_domain"])
+        self.every = scn.raw["logging"]["every_steps"]
+        self.recording_id = str(uuid.uuid5(uuid.NAMESPACE_URL, "glideback-campaign:" + campaign_row["scenario_sha256"]
+                                           + ":" + campaign_row["started_utc"]))
+        self.all_runs = [str(k) for k in sorted(stored)]
         self.log = self._open()
 
     def _open(self):
@@ -299,16 +309,18 @@ class _Recording:
         while path.exists() or path.with_name(f"{path.stem}.interrupted.rrd").exists():
             n += 1
             path = self.out_dir / f"campaign-{n}.rrd"
-        return RerunCampaignLog(path, runway_box_ft=self.box_ft, envelope_slice=self.strips)
+        return RerunCampaignLog(path, runway_box_ft=self.box_ft, envelope_slice=self.strips, every=self.every,
+                                recording_id=self.recording_id)
 
     def add(self, record):
         if len(self.log.runs) >= RERUN_RUNS_PER_FILE:
-            self.log.close()
+            self.log.close(layout_runs=self.all_runs)
             self.log = self._open()
         self.log.add(record)
+        self.all_runs.append(self.log.runs[-1])
 
     def close(self, error=None):
-        self.log.close(error=error)
+        self.log.close(error=error, layout_runs=self.all_runs)
 
 
 # Flying ----------------------------------------------------------------------------------------
@@ -742,7 +754,6 @@ def _dask_fly_locked(scn, env_bytes, env_sha, out_dir, k):
                 pass
         cached = _DASK_ENVELOPES[env_sha] = (env, env_path)
     env, env_path = cached
-    Path(out_dir, RUNS_DIR).mkdir(parents=True, exist_ok=True)
     doomed = _test_kill_armed(k, out_dir, os.environ.get(TEST_KILL_ENV))
     # a task cancelled on the cluster may still be flying run k while its resubmission
     # does (Dask cannot stop a running task): each attempt writes its own log until done

@@ -66,7 +66,6 @@ from testbed.pointmass import PointMassParams, lift_drag_gravity, make_params
 from testbed.rlv_systems import FastRLV, SixDRLV, SlowRLV, candidate_alphas, glide_band, hull_indices, turn_rate_bound
 from testbed.stretch import to_grid, to_physical
 from testbed.vehicle import load_vehicle
-from testbed.winds import load_profile
 
 FORMAT_VERSION = 2
 # The testbed modules whose code the envelope's values depend on are envelope.py's project
@@ -116,9 +115,8 @@ class Problem:
     @classmethod
     def from_scenario(cls, scenario):
         return cls(load_vehicle(scenario.vehicle_xml), scenario.runway.elevation_ft, scenario.domain,
-                   scenario.touchdown, scenario.cones,
-                   load_profile(None if scenario.wind_profile == "default" else scenario.wind_profile),
-                   scenario.wind_bound_sigmas, dict(scenario.envelope))
+                   scenario.touchdown, scenario.cones, scenario.wind, scenario.wind_bound_sigmas,
+                   dict(scenario.envelope))
 
     def key(self):
         """The cache key: a hash of the vehicle file, constraints, winds, grids,

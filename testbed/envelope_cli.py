@@ -105,13 +105,19 @@ def _envelope(problem, progress, label):
     return env, path, loaded
 
 
+def default_out(name):
+    """`glideback envelope`'s default folder, runs/<name>-envelope: beside the campaign's
+    runs/<name>, not in it (a campaign refuses a folder that holds anything but itself)."""
+    return Path("runs") / f"{name}-envelope"
+
+
 def run(args):
     """The command: args from testbed.cli (scenario, out, convergence, fast_sizes,
     slow_sizes as comma-separated text, no_figures). Returns the exit status."""
     fast_sizes, slow_sizes = grid_sizes(args.fast_sizes, "--fast-sizes", 3), grid_sizes(args.slow_sizes, "--slow-sizes", 4)
     scn = scenario.load(args.scenario)
     problem = envelope.Problem.from_scenario(scn)
-    out = Path(args.out) if args.out else Path("runs") / scn.name / "envelope"
+    out = Path(args.out) if args.out else default_out(scn.name)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -30,7 +30,6 @@ paths, and flies many runs) and derives what it needs from them once per pair.
 
 import bisect
 import copy
-import hashlib
 import math
 import time
 import traceback
@@ -46,6 +45,7 @@ from testbed.guidance import Approach, Hold, Pilot
 from testbed.initial import initial_state, streams, trim_alpha
 from testbed.mcaplog import McapRunWriter
 from testbed.record import FlightRecord
+from testbed.scenario import check_initial_box
 from testbed.sim import RLVSim
 from testbed.slow_slices import has_speed_axis, slow_margins
 from testbed.stretch import to_grid, to_physical
@@ -111,6 +111,7 @@ def setup(scenario, envelope, envelope_path=None):
     if xml.name != "rlv.xml" or xml.parent.name != "rlv" or xml.parent.parent.name != "aircraft":
         raise InputError(f"{scenario.source}: [vehicle] folder: JSBSim loads the vehicle from "
                          f"<root>/aircraft/rlv/rlv.xml; {xml} is not laid out so")
+    check_initial_box(scenario)
     raw = scenario.raw
     if raw["controller"]["source"] == "6d" and envelope.sixd is None:
         raise InputError(f"{scenario.source}: [controller] source = '6d', but the envelope has no 6D "
@@ -119,7 +120,7 @@ def setup(scenario, envelope, envelope_path=None):
     source = Path(scenario.source)
     metadata = {
         "scenario": scenario.name, "scenario_file": str(source),
-        "scenario_sha256": hashlib.sha256(source.read_bytes()).hexdigest(),
+        "scenario_sha256": scenario.sha256,
         "seed": int(raw["campaign"]["seed"]),
         "code_version": f"glideback {version('glideback')}, envelope code {envelope_module.code_version()}",
         "vehicle_sha256": problem.vehicle.sha256,
@@ -391,6 +392,12 @@ def envelope_slice(envelope, points_h=41, per_cell_x=2):
     return np.concatenate(out)
 
 
+def default_out(name, run_index):
+    """`glideback fly`'s default folder, runs/<name>-fly/run-K: beside the campaign's
+    runs/<name>, not in it (a campaign refuses a folder that holds anything but itself)."""
+    return Path("runs") / f"{name}-fly" / f"run-{run_index}"
+
+
 def fly_command(args):
     """`glideback fly SCENARIO.toml --run K [--out DIR]`: exit code 0 if run K landed
     within every constraint, 1 otherwise (InputError: 2, by the caller)."""
@@ -398,15 +405,17 @@ def fly_command(args):
     from testbed.rerunlog import write_rerun
 
     scn = scenario_module.load(args.scenario)
+    check_initial_box(scn)  # before the envelope, which may take minutes
     runs = scn.raw["campaign"]["runs"]
     if not 0 <= args.run_index < runs:
         raise InputError(f"{scn.source}: --run {args.run_index}: the scenario has runs 0 to {runs - 1} ([campaign] runs = {runs})")
     problem = envelope_module.Problem.from_scenario(scn)
     env, env_path, _loaded = envelope_module.compute_or_load(problem, envelope_module.cache_dir(), progress=lambda m: print(m, flush=True))
-    out = Path(args.out) if args.out else Path("runs") / scn.name / f"run-{args.run_index}"
+    out = Path(args.out) if args.out else default_out(scn.name, args.run_index)
     # fly_run makes `out` when it opens the log, after every input check: a bad input leaves no folder
     row, data = fly_run(scn, args.run_index, out, env, env_path, log_mcap=out / "run.mcap", log_rerun_record=True)
-    write_rerun(out / "run.rrd", [data], runway_box_ft=scn.touchdown.x_half_ft, envelope_slice=envelope_slice(env))
+    write_rerun(out / "run.rrd", [data], runway_box_ft=scn.touchdown.x_half_ft, envelope_slice=envelope_slice(env),
+                every=scn.raw["logging"]["every_steps"])
     raw = scn.raw
     print(f"run {args.run_index} of {scn.name}: start {row['grp']} (margin {row['margin0']:.3f}) at h = {row['h0_ft']:.0f} ft, "
           f"x = {row['x0_ft']:.0f} ft, y = {row['y0_ft']:.0f} ft, V = {row['v0_fps'] / FPS_PER_KT:.0f} kt, "

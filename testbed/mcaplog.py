@@ -102,8 +102,8 @@ class McapRunWriter:
 
     `record` is the live FlightRecord (its metadata goes into the file at open); each
     `update()` writes the rows and events recorded since the last one; rows are
-    decimated to every `every`-th step (row indices 0, every, 2 every, ...), events are
-    all written. Messages are compressed in chunks of about `chunk_size` bytes, and a
+    decimated to every `every`-th step (row indices 0, every, 2 every, ..., and at the
+    close the last, the final sample: record.decimated_rows), events are all written. Messages are compressed in chunks of about `chunk_size` bytes, and a
     process killed outright loses the chunk in progress. Use as a context manager; an
     existing file at `path` is replaced. part_tag: the file is written as
     `<path>.<part_tag>.part` until it is renamed (module docstring), else `<path>.part`."""
@@ -141,13 +141,17 @@ class McapRunWriter:
         self.close(error=exc)
         return False
 
-    def update(self):
+    def update(self, final=False):
         """Write the rows (every `every`-th) and events recorded since the last update, in
-        time order. Events must not predate rows already written by an earlier update."""
+        time order; final (the close's): also the last row, the final sample, whatever its
+        index (record.decimated_rows). Events must not predate rows already written by an
+        earlier update."""
         if self._stream.closed:
             raise RuntimeError(f"{self.path}: McapRunWriter.update after close")
         rec = self.record
         rows = np.arange(self._next_row, len(rec), self.every)
+        if final and len(rec) and (len(rec) - 1) % self.every:
+            rows = np.append(rows, len(rec) - 1)
         events = rec.events[self._next_event:]
         t, event_t = rec.t[rows], np.array([e.t for e in events], dtype=float)
         if not (np.all(np.isfinite(t)) and np.all(t >= 0.0) and np.all(event_t >= 0.0)):
@@ -197,10 +201,10 @@ class McapRunWriter:
             return
         try:
             if error is None:
-                self.update()
+                self.update(final=True)
             else:
                 with contextlib.suppress(ValueError):  # rows with bad times stay out
-                    self.update()
+                    self.update(final=True)
                 self._writer.add_metadata(INTERRUPTED_METADATA_NAME, {"error": _describe(error)})
             self._writer.finish()
         finally:
@@ -211,8 +215,8 @@ class McapRunWriter:
 def write_mcap(path, record, every=1):
     """Write a whole FlightRecord (or FlightData) to the MCAP file `path`, rows decimated
     to every `every`-th step."""
-    with McapRunWriter(path, record, every) as writer:
-        writer.update()
+    with McapRunWriter(path, record, every):
+        pass  # the close writes every row, its final update the last
 
 
 def _encode(columns):

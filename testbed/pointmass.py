@@ -195,7 +195,7 @@ def rhs_batch(p, states, controls, winds):
 @nb.njit(cache=True)
 def rk4_step(p, state, alpha, bank, wx, wy, dt):
     """One classical Runge-Kutta step of dt seconds with controls and wind held: a new (6,)
-    state, the one allocation (rk4_scalars)."""
+    state, rk4_held's one step (its result is its only allocation)."""
     return rk4_held(p, state, alpha, bank, wx, wy, dt, 1)
 
 

@@ -34,6 +34,16 @@ def sim_time_ns(t):
     return np.rint(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
 
 
+def decimated_rows(n, every):
+    """The row indices a log keeps of n rows at every `every`-th ([logging] every_steps):
+    0, every, 2 every, ... and always the last (the final sample: the touchdown's or the
+    failure's state)."""
+    rows = np.arange(0, n, every)
+    if n and (n - 1) % every:
+        rows = np.append(rows, n - 1)
+    return rows
+
+
 @dataclass(frozen=True)
 class FlightData:
     """A finished flight: read-only columns of n rows (units as in the module docstring),

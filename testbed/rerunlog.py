@@ -9,9 +9,10 @@ Lengths stay in ft; plotted angles are in degrees, speeds in kt, for people read
 Entities: static `world/runway`, `world/touchdown_box`, `world/envelope_slice`; per run k
 (`metadata["run_index"]`, else its position in the campaign) under `runs/{k}/`:
 `trajectory` (static line strips, orange where the safety controller intervened),
-`vehicle` (pose on the `sim_time` timeline: the wind axes from psi, gamma and bank, so the
-box points along the air-relative velocity; alpha is not drawn), `vehicle/body` (a box
-of the LGBB's length, span and a nominal height), `vehicle/velocity` (an arrow), the
+`vehicle` (pose on the `sim_time` timeline: the wind axes from psi, gamma and bank),
+`vehicle/velocity` (an arrow along them: the air-relative velocity), `vehicle/body` (a
+box of the LGBB's length, span and a nominal height, pitched from the wind axes by alpha
+on the timeline, so it shows the body's attitude; sideslip not drawn), the
 time series h_ft, V_kt, gamma_deg, alpha_deg, alpha_cmd_deg, bank_deg, bank_cmd_deg,
 margin, intervening (0/1), `events` (text log) and `metadata` (static JSON text). All
 time-varying data is sent in columns (`send_columns`) on `sim_time` (s).
@@ -31,7 +32,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from testbed.errors import InputError
-from testbed.record import sim_time_ns
+from testbed.record import decimated_rows, sim_time_ns
 from testbed.units import DEG_PER_RAD, FPS_PER_KT
 
 TIMELINE = "sim_time"
@@ -71,26 +72,42 @@ def wind_axes_quaternion(psi, gamma, bank):
                             sz * cy * cx - cz * sy * sx, cz * cy * cx + sz * sy * sx])
 
 
+def pitch_quaternion(alpha):
+    """Quaternions (n, 4), xyzw, rotating the body axes (forward, left, up) into the wind
+    axes: nose up by the angle of attack alpha (rad) about their lateral axis, Ry(-alpha)
+    (sideslip taken as zero, as the point mass flies)."""
+    half = -0.5 * np.asarray(alpha, float)
+    zero = np.zeros_like(half)
+    return np.column_stack([zero, np.sin(half), zero, np.cos(half)])
+
+
 class RerunCampaignLog:
     """One .rrd for a campaign: `add(record)` logs one run at a time, `close()` (or
     leaving the `with` block) writes the default layout and finalizes the file.
 
     runway_box_ft: half-size of the touchdown box in x and y (ft). envelope_slice:
     optional points (m, 3), or a sequence of line strips (m_i, 3), with columns (h, x, y)
-    in the runway frame (ft), the state's order."""
+    in the runway frame (ft), the state's order. every: each run's rows are decimated to
+    every `every`-th (row indices 0, every, 2 every, ..., and always the last, the final
+    sample), as its MCAP log is ([logging] every_steps); events are all logged.
+    recording_id: rerun's recording id (default a fresh one); the files of one campaign
+    share theirs, so that the viewer opening them together shows one recording."""
 
-    def __init__(self, path, runway_box_ft=100.0, envelope_slice=None):
+    def __init__(self, path, runway_box_ft=100.0, envelope_slice=None, every=1, recording_id=None):
+        if int(every) != every or every < 1:
+            raise ValueError(f"every must be a positive integer, got {every!r}")
+        self.every = int(every)
         self.path = Path(path)
         self.part_path = self.path.with_name(self.path.name + ".part")
         self.interrupted_path = self.path.with_name(f"{self.path.stem}.interrupted{self.path.suffix}")
         for stale in (self.path, self.interrupted_path):
             stale.unlink(missing_ok=True)
         self.runs = []
-        self._rec = rr.RecordingStream(application_id="glideback")
+        self._rec = rr.RecordingStream(application_id="glideback", recording_id=recording_id)
         self._closed = False
         try:
             self._rec.save(self.part_path)
-            self._rec.send_recording_name(self.path.stem)
+            self._rec.send_recording_name(self.path.stem if recording_id is None else "campaign")
             self._log_world(float(runway_box_ft), envelope_slice)
         except BaseException:  # e.g. SIGTERM: a recording not begun leaves no file, not a stub .part
             self._closed = True
@@ -146,42 +163,47 @@ class RerunCampaignLog:
                 level=["ERROR" if e.kind == "failure" else "INFO" for e in record.events]))
         if len(record) == 0:
             return
-        s, ns = record.state, sim_time_ns(record.t).astype("timedelta64[ns]")
+        rows = decimated_rows(len(record), self.every)
+        s, ns = record.state[rows], sim_time_ns(record.t[rows]).astype("timedelta64[ns]")
         points = to_view(s[:, 0], s[:, 1], s[:, 2])
-        strips, colors = _strips(points, record.intervening)
+        strips, colors = _strips(points, record.intervening[rows])
         rec.log(f"{base}/trajectory", rr.LineStrips3D(strips, colors=colors, labels=[f"run {k}"] * len(strips)), static=True)
         rec.send_columns(f"{base}/vehicle", indexes=_times(ns), columns=rr.Transform3D.columns(
-            translation=points, quaternion=wind_axes_quaternion(s[:, 5], s[:, 4], record.bank)))
+            translation=points, quaternion=wind_axes_quaternion(s[:, 5], s[:, 4], record.bank[rows])))
+        rec.send_columns(f"{base}/vehicle/body", indexes=_times(ns), columns=rr.Transform3D.columns(
+            quaternion=pitch_quaternion(record.alpha[rows])))
         rec.log(f"{base}/vehicle/body", rr.Boxes3D(half_sizes=[VEHICLE_HALF_SIZE_FT], colors=[NOMINAL_RGB]), static=True)
         rec.log(f"{base}/vehicle/velocity", rr.Arrows3D(vectors=[(ARROW_FT, 0.0, 0.0)], colors=[NOMINAL_RGB]), static=True)
         for name, (_title, values) in SERIES.items():
-            v = values(record)
+            v = values(record)[rows]
             keep = np.isfinite(v)  # margin is NaN without an envelope: no point there
             if keep.any():
                 rec.log(f"{base}/{name}", rr.SeriesLines(names=[f"run {k} {name}"]), static=True)
                 rec.send_columns(f"{base}/{name}", indexes=_times(ns[keep]), columns=rr.Scalars.columns(scalars=v[keep]))
 
-    def close(self, error=None):
+    def close(self, error=None, layout_runs=None):
         """Write the default layout and finalize: under `path` if error is None, else
         (an exception or its text, logged at campaign/interrupted) under
-        `interrupted_path`. A second call does nothing."""
+        `interrupted_path`. layout_runs: the runs the layout's plots list (default this
+        file's; a campaign's files list all its runs so far). A second call does nothing."""
         if self._closed:
             return
         self._closed = True
         try:
             if error is not None:
                 self._rec.log("campaign/interrupted", rr.TextDocument(_describe(error)), static=True)
-            self._rec.send_blueprint(_blueprint(self.runs), make_active=True, make_default=True)
+            runs = self.runs if layout_runs is None else layout_runs
+            self._rec.send_blueprint(_blueprint(runs), make_active=True, make_default=True)
             self._rec.flush()
         finally:
             self._rec.disconnect()
         os.replace(self.part_path, self.path if error is None else self.interrupted_path)
 
 
-def write_rerun(path, records, runway_box_ft=100.0, envelope_slice=None):
+def write_rerun(path, records, runway_box_ft=100.0, envelope_slice=None, every=1):
     """Write one .rrd holding every run of `records` (an iterable of FlightRecord or
     FlightData), each under runs/{run_index}/; see RerunCampaignLog for the arguments."""
-    with RerunCampaignLog(path, runway_box_ft, envelope_slice) as log:
+    with RerunCampaignLog(path, runway_box_ft, envelope_slice, every) as log:
         for record in records:
             log.add(record)
 

@@ -7,6 +7,7 @@ then converts everything to the project's internal units (ft, s, rad) once, here
 `glideback scenario-keys` prints the schema (the reference for every key).
 """
 
+import hashlib
 import math
 import re
 import tomllib
@@ -17,6 +18,7 @@ from testbed.constraints import Cones, FlightDomain, TouchdownLimits
 from testbed.errors import InputError
 from testbed.geodesy import Runway
 from testbed.units import FPS_PER_KT, RAD_PER_DEG
+from testbed.winds import WindProfile, load_profile
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
@@ -206,13 +208,18 @@ SCHEMA = {
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario in internal units. `raw` keeps the file's values (with their
-    units) for the record; `source` is the file."""
+    units) for the record; `source` is the file, `sha256` its text's digest (UTF-8).
+    `wind` is the wind profile read at load (a WindProfile; wind_profile names it:
+    "default" or the CSV's path), so that a Scenario sent to a worker on another host
+    needs neither the scenario file nor the CSV there."""
 
     name: str
     source: Path
+    sha256: str
     vehicle_xml: Path
     runway: Runway
     wind_profile: str
+    wind: WindProfile
     wind_bound_sigmas: float
     domain: FlightDomain
     touchdown: TouchdownLimits
@@ -353,6 +360,30 @@ def _ordered(path, section, lo_key, hi_key, values):
                          f"below {hi_key} = {values[section][hi_key]:g}")
 
 
+def check_initial_box(scenario):
+    """InputError unless the scenario's initial-state box lies inside its flight domain: a
+    start outside it would end as a failure ("leaving the flight domain") at its first
+    check. Checked where runs are flown (testbed.flyrun.setup, before any output), not on
+    load: a scenario that only computes an envelope never draws a start."""
+    path, values = scenario.source, scenario.raw
+    i, d = values["initial"], values["flight_domain"]
+    y_limit = d["max_abs_y_ft"]
+    checks = (("min_altitude_ft", i["min_altitude_ft"] >= d["min_altitude_ft"], "min_altitude_ft", "at or above"),
+              ("max_altitude_ft", i["max_altitude_ft"] <= d["max_altitude_ft"], "max_altitude_ft", "at or below"),
+              ("min_x_ft", i["min_x_ft"] >= d["min_x_ft"], "min_x_ft", "at or above"),
+              ("max_x_ft", i["max_x_ft"] <= d["max_x_ft"], "max_x_ft", "at or below"),
+              ("min_y_ft", i["min_y_ft"] >= -y_limit, "max_abs_y_ft", "at or above minus"),
+              ("max_y_ft", i["max_y_ft"] <= y_limit, "max_abs_y_ft", "at or below"),
+              ("min_speed_kt", i["min_speed_kt"] >= d["min_speed_kt"], "min_speed_kt", "at or above"),
+              ("max_speed_kt", i["max_speed_kt"] <= d["max_speed_kt"], "max_speed_kt", "at or below"),
+              ("min_gamma_deg", i["min_gamma_deg"] >= d["min_gamma_deg"], "min_gamma_deg", "at or above"),
+              ("max_gamma_deg", i["max_gamma_deg"] <= d["max_gamma_deg"], "max_gamma_deg", "at or below"))
+    for key, ok, limit_key, relation in checks:
+        if not ok:
+            raise InputError(f"{path}: [initial] {key} = {i[key]:g}: expected {relation} [flight_domain] "
+                             f"{limit_key} = {d[limit_key]:g} (every start must lie inside the flight domain)")
+
+
 def _resolve_vehicle(path, folder):
     candidates = [Path(folder)] if Path(folder).is_absolute() else [path.parent / folder, PROJECT_ROOT / folder]
     for c in candidates:
@@ -479,10 +510,12 @@ def load(path):
                   x_ft_per_ft=c["x_ft_per_ft"], y_ft_per_ft=c["y_ft_per_ft"],
                   heading_rad_per_ft=c["heading_deg_per_ft"] * RAD_PER_DEG)
     r = v["runway"]
+    wind_profile = _resolve_wind(path, v["wind"]["profile"])
     return Scenario(
         name=_check_name(path, v[""]["name"] or path.stem, not v[""]["name"]), source=path.resolve(),
+        sha256=hashlib.sha256(text.encode()).hexdigest(),
         vehicle_xml=_resolve_vehicle(path, v["vehicle"]["folder"]),
         runway=Runway(r["latitude_deg"], r["longitude_deg"], r["elevation_ft"], r["heading_deg"]),
-        wind_profile=_resolve_wind(path, v["wind"]["profile"]),
+        wind_profile=wind_profile, wind=load_profile(None if wind_profile == "default" else wind_profile),
         wind_bound_sigmas=v["wind"]["bound_sigmas"], domain=domain, touchdown=touchdown,
         cones=cones, envelope=dict(v["envelope"]), raw=v, tls_files=_resolve_tls(path, v["cluster"]))

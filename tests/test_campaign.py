@@ -141,6 +141,8 @@ def test_two_processes_and_dask_give_the_serial_rows(setup, cache, monkeypatch):
     assert [f.name for f in files] == ["campaign-2.rrd", "campaign-3.rrd", "campaign.rrd"]
     recorded = [_recorded_runs(f) for f in files]
     assert sorted(map(len, recorded)) == [10, 15, 15] and set().union(*recorded) == set(range(RUNS))
+    from rerun.chunk import RrdReader  # one campaign, one rerun recording across its files (stop 33)
+    assert len({entry.recording_id for f in files for entry in RrdReader(f).recordings()}) == 1
     from distributed import LocalCluster
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         run_campaign(path, root / "dask", scheduler=cluster.scheduler_address, report=False, **QUIET)
@@ -150,6 +152,28 @@ def test_two_processes_and_dask_give_the_serial_rows(setup, cache, monkeypatch):
     # and removed it: nothing is left behind on the worker's host
     sha16 = hashlib.sha256((root / "dask" / "envelope.npz").read_bytes()).hexdigest()[:16]
     assert not list(Path(tempfile.gettempdir()).glob(f"glideback-envelope-{sha16}*"))
+
+
+def test_guarded_runs_give_the_same_rows_in_any_process_and_order(setup, cache, tmp_path):
+    """The runs of one process share the controller's policy, scratch buffers and
+    evaluation cache (flyrun._controller): with the careless pilot, the controller on and
+    the worst-case wind re-chosen every step, a run's row must not depend on which runs its
+    process flew before it. Serial against two workers, and the runs flown in reverse order
+    in one process."""
+    path = tmp_path / "guarded.toml"
+    path.write_text(SCENARIO.replace('nominal = "approach"', 'nominal = "pilot"')
+                    .replace("enabled = false", "enabled = true").replace(f"runs = {RUNS}", "runs = 6")
+                    + '[wind_sampling]\nmode = "worst-case"\n')
+    run_campaign(path, tmp_path / "serial", workers=1, report=False, **QUIET)
+    rows = _flight_rows(tmp_path / "serial")
+    assert any(r["interventions"] > 0 for r in rows)  # the controller flew
+    run_campaign(path, tmp_path / "pool", workers=2, report=False, **QUIET)
+    assert _flight_rows(tmp_path / "pool") == rows
+    from testbed.flyrun import fly_run
+    scn = scenario.load(path)
+    env = envelope.load(tmp_path / "serial" / "envelope.npz")
+    backwards = {k: fly_run(scn, k, tmp_path / "reverse", env, log_mcap=False) for k in reversed(range(6))}
+    assert [{c: v for c, v in backwards[k].items() if c not in TIMING_COLUMNS} for k in range(6)] == rows
 
 
 def test_pool_workers_are_forked_with_their_modules_and_one_numba_thread(monkeypatch):
@@ -693,6 +717,12 @@ def test_run_setup_errors_leave_no_output_folder(setup, tmp_path, cache, capfd):
     path.write_text(SCENARIO.replace("enabled = false", "enabled = true\nsource = \"6d\""))
     with pytest.raises(InputError, match=r"\[controller\] source"):
         run_campaign(path, tmp_path / "out", workers=1, **QUIET)
+    assert not (tmp_path / "out").exists()
+    # a start box beyond the ceiling: refused before the envelope is computed or loaded
+    path.write_text(SCENARIO.replace("max_altitude_ft = 900.0", "max_altitude_ft = 2500.0"))
+    with pytest.raises(InputError, match=r"\[initial\] max_altitude_ft = 2500: expected at or below "
+                                         r"\[flight_domain\] max_altitude_ft = 2000"):
+        run_campaign(path, tmp_path / "out", workers=1, progress=pytest.fail)
     assert not (tmp_path / "out").exists()
     # Found only by trying to draw a start: the campaign stops and leaves no folder behind.
     path.write_text(SCENARIO.replace('distribution = "box"', 'distribution = "inside"\nmargin = 0.9\nmax_draws = 100'))

@@ -39,3 +39,18 @@ def test_scenario_keys_lists_every_key_with_its_default_and_meaning(capsys):
             assert spec.doc in out
     assert "  max_sink_fps = 20.0  (float in [0, 100])" in out
     assert "  formulation = 'reach-avoid'  (str, one of 'reach-avoid', 'paper')" in out
+
+
+def test_fly_and_envelope_write_beside_the_campaigns_default_folder(tmp_path, monkeypatch):
+    """`glideback fly` and `glideback envelope` run first must leave the campaign's default
+    folder runs/<name> free: a campaign refuses a folder that holds anything but itself
+    (before stop 33 both wrote into it, and the README's main command then refused)."""
+    from pathlib import Path
+
+    from testbed import campaign, envelope_cli, flyrun
+
+    monkeypatch.chdir(tmp_path)
+    for folder in (flyrun.default_out("quickstart", 0), envelope_cli.default_out("quickstart")):
+        folder.mkdir(parents=True)
+        (folder / "written.txt").write_text("x")
+    assert campaign._check_out_dir(Path("runs") / "quickstart", "quickstart.toml", "0" * 64, False) is None

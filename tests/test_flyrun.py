@@ -21,6 +21,7 @@ from testbed.cli import main
 from testbed.errors import InputError
 from testbed.flyrun import RUN_COLUMNS, envelope_slice, fly_run
 from testbed.initial import initial_state
+from testbed.record import decimated_rows
 
 from conftest import assert_every_inside_run_landed
 
@@ -158,7 +159,7 @@ def test_fly_command_writes_mcap_and_rerun_that_read_back(make, tmp_path, monkey
     code = main(["fly", str(scn.source), "--run", "2", "--out", str(out)])
     printed = capsys.readouterr().out
     assert sorted(p.name for p in out.iterdir()) == ["run.mcap", "run.rrd"]
-    row = fly_run(scn, 2, None, env, env_path, log_mcap=False)
+    row, data = fly_run(scn, 2, None, env, env_path, log_mcap=False, log_rerun_record=True)
     assert code == (0 if row["landed"] else 1)
     assert row["td_t_s"] is not None  # a touchdown, landed or not: its figures are printed
     for name in ("sink rate", "speed", "heading", "first contact", "outcome", "interventions", "min margin"):
@@ -171,15 +172,17 @@ def test_fly_command_writes_mcap_and_rerun_that_read_back(make, tmp_path, monkey
         assert ch.message_encoding == "json" and summary.schemas[ch.schema_id].encoding == "jsonschema"
     assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
     counts = summary.statistics.channel_message_counts
-    guidance_steps = round(row["sim_s"] * scn.raw["guidance"]["rate_hz"])  # one row per guidance step, plus the final sample
+    # one row per guidance step and the final sample, decimated to every second, the last kept
     rows_logged = counts[channels["/state"].id]
-    assert abs(rows_logged - (guidance_steps + 1) / 2) <= 1.5
+    assert rows_logged == len(decimated_rows(len(data), 2))
     assert counts[channels["/command"].id] == counts[channels["/wind"].id] == counts[channels["/envelope"].id] == rows_logged
     events = [m[2] for m in messages if m[0] == "/events"]
     assert events[0]["kind"] == "start"
-    if row["landed"]:
-        assert events[-1]["kind"] == "touchdown" and events[-1]["detail"]["landed"] is True
-        assert events[-1]["detail"]["sink_rate_fps"] == pytest.approx(row["td_sink_fps"])
+    touchdown = [e for e in events if e["kind"] == "touchdown"]
+    assert len(touchdown) == 1 and touchdown[0]["detail"]["landed"] is bool(row["landed"])
+    assert touchdown[0]["detail"]["sink_rate_fps"] == pytest.approx(row["td_sink_fps"])
+    assert events[-1]["kind"] == ("touchdown" if row["landed"] else "failure")
+    assert [m for m in messages if m[0] == "/state"][-1][2]["t"] == pytest.approx(data.t[-1])  # the final sample
     starts = sum(e["kind"] == "intervention_start" for e in events)
     assert starts == row["interventions"] == sum(e["kind"] == "intervention_end" for e in events)
     state = [m for m in messages if m[0] == "/state"]

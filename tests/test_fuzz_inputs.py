@@ -379,7 +379,8 @@ def test_fly_stopped_by_an_input_check_leaves_no_output_folder(tmp_path, tiny_en
     monkeypatch.setenv("GLIDEBACK_CACHE", str(tmp_path / "cache"))
     path = tmp_path / "nostart.toml"
     path.write_text(TINY + "[initial]\ndistribution = \"inside\"\nmargin = 1.0\nmax_draws = 1\n"
-                    "min_altitude_ft = 500\nmax_altitude_ft = 1000\n[campaign]\nruns = 1\n")
+                    "min_altitude_ft = 500\nmax_altitude_ft = 1000\nmin_x_ft = -5000\nmax_x_ft = -3000\n"
+                    "[campaign]\nruns = 1\n")
     out = tmp_path / "out"
     assert main(["fly", str(path), "--run", "0", "--out", str(out)]) == 2
     assert "max_draws" in capsys.readouterr().err and not out.exists()

@@ -166,7 +166,8 @@ def test_interrupted_writer_leaves_a_finalized_file_under_an_interrupted_name(tm
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.interrupted.mcap"]
     summary, messages, metadata = read(tmp_path / "run.interrupted.mcap")
     state_t = [m[4]["t"] for m in messages if m[0] == "/state"]
-    assert len(state_t) == 61 and state_t[-1] == 4.0  # rows 0, 2, ..., 120: the last update included
+    # rows 0, 2, ..., 120 (the last update included) and the last, 121: the state before the error
+    assert len(state_t) == 62 and state_t[-2:] == [4.0, 4.1]
     assert summary.statistics.message_count == len(messages)
     assert metadata[INTERRUPTED_METADATA_NAME]["error"] == "RuntimeError: JSBSim stopped the simulation"
     assert json.loads(metadata[METADATA_NAME]["run_index"]) == 4
@@ -232,3 +233,27 @@ def test_killed_writer_leaves_only_a_part_file_with_the_finished_chunks(tmp_path
                 if isinstance(record, Message) and record.channel_id == 1:  # /state, registered first
                     salvaged.append(record.sequence)
     assert 0 < len(salvaged) < 301 and salvaged == list(range(len(salvaged)))  # all but the last chunk
+
+
+def test_a_decimated_log_keeps_the_final_sample_and_a_streamed_one_writes_it_once(tmp_path):
+    """Rows 0, every, 2 every, ... and always the last: the touchdown's state, whatever its
+    index (before stop 33, 2 runs in 3 of careless-pilot.toml's every_steps = 3 lost it)."""
+    rec = descent().finish()  # 301 rows: the last, 300, is no multiple of 7
+    write_mcap(tmp_path / "whole.mcap", rec, every=7)
+    _s, messages, _m = read(tmp_path / "whole.mcap")
+    sequences = [m[3] for m in messages if m[0] == "/state"]
+    assert sequences == list(range(0, 295, 7)) + [300]
+    live = FlightRecord(META)
+    with McapRunWriter(tmp_path / "live.mcap", live, every=7) as writer:
+        for i in range(len(rec)):  # as the flight loop streams it: updates now and then, the last row after them
+            for e in rec.events[:-1]:
+                if e.t == rec.t[i]:
+                    live.event(e.t, e.kind, **e.detail)
+            live.append(rec.t[i], rec.state[i], rec.alpha_cmd[i], rec.bank_cmd[i], rec.alpha[i], rec.bank[i],
+                        rec.wind[i], rec.margin[i], rec.inside[i], rec.intervening[i])
+            if i % 50 == 49:
+                writer.update()
+        live.event(rec.events[-1].t, "touchdown", **rec.events[-1].detail)
+    _s, streamed, _m = read(tmp_path / "live.mcap")
+    assert [m[3] for m in streamed if m[0] == "/state"] == sequences
+    assert messages[-1][0] == "/events" and [m[4]["h_ft"] for m in messages if m[0] == "/state"][-1] == rec.state[300, 0]

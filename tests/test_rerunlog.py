@@ -11,8 +11,8 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from testbed.record import FlightRecord, sim_time_ns
-from testbed.rerunlog import SERIES, RerunCampaignLog, to_view, wind_axes_quaternion, write_rerun
+from testbed.record import FlightRecord, decimated_rows, sim_time_ns
+from testbed.rerunlog import SERIES, RerunCampaignLog, pitch_quaternion, to_view, wind_axes_quaternion, write_rerun
 from testbed.sim import dcm_body_from_ned
 
 
@@ -101,12 +101,38 @@ def test_vehicle_attitude_is_the_wind_axes_of_the_simulator_in_the_view_frame():
     psi, gamma, bank = rng.uniform(-math.pi, math.pi, 20), rng.uniform(-0.5, 0.5, 20), rng.uniform(-1.0, 1.0, 20)
     flip = np.diag([1.0, -1.0, -1.0])  # NED -> (x, -y, h) with the runway heading north; FRD -> FLU
     for q, p, g, b in zip(wind_axes_quaternion(psi, gamma, bank), psi, gamma, bank):
-        x, y, z, w = q
-        rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-        np.testing.assert_allclose(rot, flip @ dcm_body_from_ned(0.0, 0.0, b, g, p).T @ flip, atol=1e-12)
+        np.testing.assert_allclose(_matrix(q), flip @ dcm_body_from_ned(0.0, 0.0, b, g, p).T @ flip, atol=1e-12)
+    # the body box: the wind axes pitched by alpha (its own transform under the vehicle's)
+    alpha = rng.uniform(-0.1, 0.4, 20)
+    for qw, qp, p, g, b, a in zip(wind_axes_quaternion(psi, gamma, bank), pitch_quaternion(alpha), psi, gamma, bank,
+                                  alpha):
+        np.testing.assert_allclose(_matrix(qw) @ _matrix(qp), flip @ dcm_body_from_ned(a, 0.0, b, g, p).T @ flip,
+                                   atol=1e-12)
     # A right bank lifts the left wing; a point to the right of the runway is at negative Y.
     left_wing = wind_axes_quaternion([0.0], [0.0], [0.5])[0]
     assert 2 * (left_wing[1] * left_wing[2] + left_wing[0] * left_wing[3]) > 0
     np.testing.assert_array_equal(to_view([10.0], [1.0], [2.0]), [[1.0, -2.0, 10.0]])
+
+
+def _matrix(q):
+    """The rotation matrix of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def test_rows_are_decimated_as_the_mcap_log_with_the_final_sample_kept(tmp_path):
+    """[logging] every_steps decimates the recording's time series, pose and trajectory as
+    it does the MCAP log: rows 0, every, 2 every, ... and the last (the touchdown's state)."""
+    rec = descent(4, 101).finish()
+    write_rerun(tmp_path / "run.rrd", [rec], every=3)
+    rows, columns, _static, _b = load(tmp_path / "run.rrd")
+    kept = decimated_rows(101, 3)
+    assert kept[-1] == 100 and len(kept) == 35  # 0, 3, ..., 99 and 100
+    assert rows["/runs/4/h_ft"] == rows["/runs/4/vehicle"] == rows["/runs/4/vehicle/body"] == len(kept)
+    h = columns["/runs/4/h_ft"]
+    assert sorted(h["sim_time"]) == sim_time_ns(rec.t[kept]).tolist()
+    assert sum(len(strip) for strip in columns["/runs/4/trajectory"]["LineStrips3D:strips"][0]) == len(kept) + 2
+    assert rows["/runs/4/events"] == 2  # events are not decimated
+    assert decimated_rows(0, 3).tolist() == [] and decimated_rows(7, 3).tolist() == [0, 3, 6]

@@ -129,3 +129,50 @@ def test_wind_csv_is_relative_to_the_scenario(tmp_path):
     (tmp_path / "w.csv").write_text("altitude_ft,mean_wx_fps,mean_wy_fps,sigma_wx_fps,sigma_wy_fps\n0,1,2,3,4\n1000,1,2,3,4\n")
     s = scenario.load(_write(tmp_path, "[wind]\nprofile = 'w.csv'\n"))
     assert s.wind_profile == str((tmp_path / "w.csv").resolve())
+
+
+def test_a_scenario_sent_to_a_worker_needs_neither_its_file_nor_its_wind_csv(tmp_path):
+    """A Dask worker on another host gets the pickled Scenario: the run's problem (its
+    winds) and the log's metadata (the file's SHA-256) must come from it, not from files
+    at the client's paths."""
+    import hashlib
+    import pickle
+    from types import SimpleNamespace
+
+    from testbed import envelope, flyrun
+
+    (tmp_path / "w.csv").write_text("altitude_ft,mean_wx_fps,mean_wy_fps,sigma_wx_fps,sigma_wy_fps\n0,1,2,3,4\n1000,5,6,7,8\n")
+    path = _write(tmp_path, "name = 'sent'\n[wind]\nprofile = 'w.csv'\n")
+    sha = hashlib.sha256(path.read_bytes()).hexdigest()
+    sent = pickle.dumps(scenario.load(path))
+    path.unlink()
+    (tmp_path / "w.csv").unlink()
+    s = pickle.loads(sent)
+    problem = envelope.Problem.from_scenario(s)
+    assert problem.wind.mean_wx_fps.tolist() == [1.0, 5.0] and problem.wind.sigma_wy_fps.tolist() == [4.0, 8.0]
+    setup = flyrun.setup(s, SimpleNamespace(meta={}, sixd=None))  # the fields of an Envelope setup reads
+    assert setup.metadata["scenario_sha256"] == sha == s.sha256
+
+
+@pytest.mark.parametrize("text,match", [
+    ("[flight_domain]\nmax_altitude_ft = 2000.0\n",
+     r"\[initial\] max_altitude_ft = 3000: expected at or below \[flight_domain\] max_altitude_ft = 2000"),
+    ("[initial]\nmin_speed_kt = 140.0\n",
+     r"\[initial\] min_speed_kt = 140: expected at or above \[flight_domain\] min_speed_kt = 150"),
+    ("[flight_domain]\nmin_x_ft = -8000.0\n",
+     r"\[initial\] min_x_ft = -9000: expected at or above \[flight_domain\] min_x_ft = -8000"),
+    ("[initial]\nmax_y_ft = 12000.0\n",
+     r"\[initial\] max_y_ft = 12000: expected at or below \[flight_domain\] max_abs_y_ft = 10000"),
+    ("[initial]\nmin_y_ft = -12000.0\n",
+     r"\[initial\] min_y_ft = -12000: expected at or above minus \[flight_domain\] max_abs_y_ft = 10000"),
+    ("[flight_domain]\nmin_gamma_deg = -15.0\n",
+     r"\[initial\] min_gamma_deg = -20: expected at or above \[flight_domain\] min_gamma_deg = -15"),
+])
+def test_an_initial_box_outside_the_flight_domain_is_refused_before_flying(tmp_path, text, match):
+    """Where runs are flown (campaign, fly: testbed.flyrun.setup) every start must lie in
+    the flight domain, else it fails at its first check; a scenario that only computes an
+    envelope loads (its box is never drawn from)."""
+    s = scenario.load(_write(tmp_path, text))
+    with pytest.raises(InputError, match=match):
+        scenario.check_initial_box(s)
+    scenario.check_initial_box(scenario.load(_write(tmp_path, "", "fine.toml")))
