@@ -24,16 +24,21 @@ def _clip(v, lo, hi):
 class Approach:
     """Straight-in approach guidance; distances in ft, angles in deg, times in s.
 
-    Vertical path: a reference height h_ref(x) made of an outer glide slope
-    (glide_slope_deg) and an exponential flare h = A (exp(-(x - aim)/L) - 1), L =
+    Vertical path: a reference height h_ref(x) over the ground made of an outer glide
+    slope (glide_slope_deg) and an exponential flare h = A (exp(-(x - aim)/L) - 1), L =
     flare_length_ft, that meets the runway at aim_x_ft (a little past the threshold: the
     tracking lag lands short) with the slope of touchdown_sink_fps at the current ground
-    speed, tangent to the glide slope (so the path is smooth). The vehicle tracks it
-    through gamma_cmd = path slope + (h_ref - h) / (v_h tau_path_s), and gamma_cmd
-    through the lift for gamma_dot = (path curvature rate) + (gamma_cmd - gamma) /
-    tau_gamma_s, inverted to alpha through the aero table (it flies the real
-    C_L(alpha, M)). The long flare is also the speed bleed: from the glide slope's
-    equilibrium near 245 kt to a touchdown near 200 kt.
+    speed, tangent to the glide slope (so the path is smooth): its shallowing from about
+    1,200 ft and 20,000 ft out (at 240 kt over the ground) is the pre-flare, its last
+    hundred feet the flare. The
+    vehicle tracks it through the climb rate h_dot_cmd = (dh_ref/dx) x_dot + (h_ref - h) /
+    tau_path_s, flown as the air-path angle gamma_cmd = asin(h_dot_cmd / V) (so a wind
+    does not move the touchdown point), and gamma_cmd through the lift for gamma_dot =
+    (path curvature rate) + (gamma_cmd - gamma) / tau_gamma_s, inverted to alpha through
+    the aero table (it flies the real C_L(alpha, M)). The long flare is also the speed
+    bleed: from the glide slope's equilibrium near 250 kt to a touchdown near 200 kt. It
+    does not manage energy beyond that: a start much faster than the glide's equilibrium
+    touches down fast (benchmarks/approach_robustness.py).
     Lateral: centreline capture as a second-order loop on (y, y_dot) through the bank,
     |bank| <= max_bank_deg (flare_bank_deg below 50 ft, for wing-tip clearance).
     """
@@ -44,7 +49,7 @@ class Approach:
     CL: object
     runway_elevation_ft: float = 0.0
     glide_slope_deg: float = -9.0
-    flare_length_ft: float = 7000.0
+    flare_length_ft: float = 8500.0
     aim_x_ft: float = 60.0
     touchdown_sink_fps: float = 6.0
     tau_path_s: float = 3.0
@@ -79,7 +84,12 @@ class Approach:
         h, x, y, v, gamma, _psi = sample.state.tolist()  # Python floats: numpy scalars make the arithmetic slow
         v_h = max(math.hypot(sample.xdot, sample.ydot), 1.0)
         h_ref, slope, curvature = self.reference_path(x, v_h)
-        gamma_cmd = math.atan(slope) + (h_ref - h) / (v_h * self.tau_path_s)
+        # The path is over the ground; gamma is air-relative: the climb rate that follows it,
+        # h_dot = (dh_ref/dx) x_dot + (h_ref - h) / tau_path, flown as V sin(gamma) = h_dot
+        # (the ground path's own angle taken as the air-path angle steepened the ground path
+        # in a headwind: touchdowns 100 to 120 ft short at 30 ft/s, before stop 33)
+        h_dot_cmd = slope * sample.xdot + (h_ref - h) / self.tau_path_s
+        gamma_cmd = math.asin(_clip(h_dot_cmd / v, -0.9, 0.9))
         gamma_dot_ref = v_h * curvature / (1.0 + slope * slope)  # path curvature, feed-forward
         # Lateral: y'' = g tan(bank) for a coordinated turn.
         w, z = self.lateral_omega_rad_s, self.lateral_zeta

@@ -49,6 +49,10 @@ def test_coefficients_for_lift_are_the_coefficients_at_the_inverted_alpha(mach):
     ((4000.0, -25000.0, 1500.0, 250.0, -9.0, -5.0), (0.0, 0.0)),
     ((2500.0, -15000.0, -800.0, 230.0, -8.0, 8.0), (0.0, 0.0)),
     ((8000.0, -45000.0, 3000.0, 280.0, -10.0, 0.0), (-15.0, 8.0)),
+    # a 30 ft/s headwind: before stop 33 the ground path's angle was flown as the air-path
+    # angle, and this one touched down about 110 ft short of the box
+    ((3000.0, -19000.0, 400.0, 245.0, -9.0, 3.0), (-30.0, 10.0)),
+    ((3000.0, -19000.0, 400.0, 245.0, -9.0, 3.0), (15.0, -5.0)),  # a tailwind
 ])
 def test_approach_lands_within_every_constraint_on_its_own(state0, wind):
     h, x, y, v_kt, gamma_deg, psi_deg = state0
