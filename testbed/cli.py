@@ -90,7 +90,7 @@ def build_parser():
     fly.add_argument("--out", help="output folder for run.mcap and run.rrd (default runs/<scenario name>-fly/run-K)")
     fly.set_defaults(run=_fly)
     view = sub.add_parser("view", help="open a rerun recording (.rrd) in the rerun viewer")
-    view.add_argument("file", help="the .rrd file")
+    view.add_argument("file", help="the .rrd file, or a campaign folder (all its .rrd files, one recording)")
     view.set_defaults(run=_view)
     keys = sub.add_parser("scenario-keys", help="print every scenario key: its section, type, default, allowed values and meaning")
     keys.set_defaults(run=_scenario_keys)

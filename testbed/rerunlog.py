@@ -209,12 +209,19 @@ def write_rerun(path, records, runway_box_ft=100.0, envelope_slice=None, every=1
 
 
 def view(path):
-    """Open the rerun viewer on an .rrd file (the viewer bundled with this interpreter's
-    rerun-sdk); returns the viewer's process without waiting for it."""
+    """Open the rerun viewer (the one bundled with this interpreter's rerun-sdk) on an .rrd
+    file, or on every .rrd of a folder (a campaign's files, one recording); returns the
+    viewer's process without waiting for it."""
     path = Path(path)
-    if not path.is_file():
+    if path.is_dir():
+        files = sorted(path.glob("*.rrd"))
+        if not files:
+            raise InputError(f"{path}: the folder holds no rerun recording (*.rrd)")
+    elif path.is_file():
+        files = [path]
+    else:
         raise InputError(f"{path}: no such recording")
-    return subprocess.Popen([sys.executable, "-m", "rerun_cli", str(path)])
+    return subprocess.Popen([sys.executable, "-m", "rerun_cli", *map(str, files)])
 
 
 def _describe(error):

@@ -3,6 +3,7 @@ runs in one file, the appendable campaign log, its interrupted file, and the veh
 attitude against the simulator's own rotation. Synthetic flights, no viewer, no JSBSim."""
 
 import math
+import types
 from collections import defaultdict
 
 import numpy as np
@@ -136,3 +137,25 @@ def test_rows_are_decimated_as_the_mcap_log_with_the_final_sample_kept(tmp_path)
     assert sum(len(strip) for strip in columns["/runs/4/trajectory"]["LineStrips3D:strips"][0]) == len(kept) + 2
     assert rows["/runs/4/events"] == 2  # events are not decimated
     assert decimated_rows(0, 3).tolist() == [] and decimated_rows(7, 3).tolist() == [0, 3, 6]
+
+
+def test_view_opens_a_recording_or_every_recording_of_a_campaign_folder(tmp_path, monkeypatch, capsys):
+    """`glideback view FILE` and `glideback view DIR` start the bundled viewer on the file,
+    or on the folder's .rrd files together; a missing one is an error without a traceback."""
+    import subprocess
+    import sys
+
+    from testbed.cli import main
+
+    started = []
+    monkeypatch.setattr(subprocess, "Popen", lambda argv: started.append(argv) or types.SimpleNamespace(wait=lambda: 0))
+    for name in ("campaign.rrd", "campaign-2.rrd"):
+        write_rerun(tmp_path / name, [descent(0, 10).finish()])
+    assert main(["view", str(tmp_path / "campaign.rrd")]) == 0
+    assert main(["view", str(tmp_path)]) == 0
+    assert started == [[sys.executable, "-m", "rerun_cli", str(tmp_path / "campaign.rrd")],
+                       [sys.executable, "-m", "rerun_cli", str(tmp_path / "campaign-2.rrd"),
+                        str(tmp_path / "campaign.rrd")]]
+    assert main(["view", str(tmp_path / "nope.rrd")]) == 2 and "no such recording" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert main(["view", str(tmp_path / "empty")]) == 2 and "holds no rerun recording" in capsys.readouterr().err
