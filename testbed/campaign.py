@@ -139,7 +139,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     scenario_path = Path(scenario_path)
     scn = scenario_mod.load(scenario_path)
     scenario_mod.check_initial_box(scn)  # before the envelope, which may take minutes
-    text, sha = scenario_path.read_text(encoding="utf-8"), scn.sha256
+    text, sha = scn.text, scn.sha256  # the text load parsed, not a second read of a file that may change
     out_dir = Path(out_dir) if out_dir is not None else Path("runs") / scn.name
     previous = _check_out_dir(out_dir, scenario_path, sha, resume)
     if workers is not None and workers < 1:

@@ -38,7 +38,7 @@ import numpy as np
 import orjson
 import zstandard
 
-from testbed.record import EVENT_KINDS, sim_time_ns
+from testbed.record import EVENT_KINDS, decimated_rows, sim_time_ns
 from testbed.units import DEG_PER_RAD, FPS_PER_KT
 
 _dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
@@ -149,9 +149,7 @@ class McapRunWriter:
         if self._stream.closed:
             raise RuntimeError(f"{self.path}: McapRunWriter.update after close")
         rec = self.record
-        rows = np.arange(self._next_row, len(rec), self.every)
-        if final and len(rec) and (len(rec) - 1) % self.every:
-            rows = np.append(rows, len(rec) - 1)
+        rows = decimated_rows(len(rec), self.every, self._next_row, last=final)
         events = rec.events[self._next_event:]
         t, event_t = rec.t[rows], np.array([e.t for e in events], dtype=float)
         if not (np.all(np.isfinite(t)) and np.all(t >= 0.0) and np.all(event_t >= 0.0)):

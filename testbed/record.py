@@ -34,12 +34,13 @@ def sim_time_ns(t):
     return np.rint(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
 
 
-def decimated_rows(n, every):
+def decimated_rows(n, every, start=0, last=True):
     """The row indices a log keeps of n rows at every `every`-th ([logging] every_steps):
-    0, every, 2 every, ... and always the last (the final sample: the touchdown's or the
-    failure's state)."""
-    rows = np.arange(0, n, every)
-    if n and (n - 1) % every:
+    0, every, 2 every, ... and, with last, always the last (the final sample: the
+    touchdown's or the failure's state); those from start on (a multiple of every: a
+    streamed log's rows not yet written)."""
+    rows = np.arange(start, n, every)
+    if last and n and (n - 1) % every:
         rows = np.append(rows, n - 1)
     return rows
 

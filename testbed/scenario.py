@@ -208,14 +208,14 @@ SCHEMA = {
 @dataclass(frozen=True)
 class Scenario:
     """A validated scenario in internal units. `raw` keeps the file's values (with their
-    units) for the record; `source` is the file, `sha256` its text's digest (UTF-8).
+    units) for the record; `source` is the file, `text` the file's text as parsed.
     `wind` is the wind profile read at load (a WindProfile; wind_profile names it:
     "default" or the CSV's path), so that a Scenario sent to a worker on another host
     needs neither the scenario file nor the CSV there."""
 
     name: str
     source: Path
-    sha256: str
+    text: str
     vehicle_xml: Path
     runway: Runway
     wind_profile: str
@@ -227,6 +227,11 @@ class Scenario:
     envelope: dict
     raw: dict
     tls_files: dict = field(default_factory=dict)  # [cluster] keys given, as absolute paths
+
+    @property
+    def sha256(self):
+        """The SHA-256 of the scenario's text (UTF-8): the digest of the file it was read from."""
+        return hashlib.sha256(self.text.encode()).hexdigest()
 
 
 def _fill_dependent_defaults(out):
@@ -513,7 +518,7 @@ def load(path):
     wind_profile = _resolve_wind(path, v["wind"]["profile"])
     return Scenario(
         name=_check_name(path, v[""]["name"] or path.stem, not v[""]["name"]), source=path.resolve(),
-        sha256=hashlib.sha256(text.encode()).hexdigest(),
+        text=text,
         vehicle_xml=_resolve_vehicle(path, v["vehicle"]["folder"]),
         runway=Runway(r["latitude_deg"], r["longitude_deg"], r["elevation_ft"], r["heading_deg"]),
         wind_profile=wind_profile, wind=load_profile(None if wind_profile == "default" else wind_profile),
