@@ -5,7 +5,8 @@ landings and the share of the flight the controller flies, per threshold, seed a
                                          [--workers 2] [--json]
 
 Each campaign is careless-pilot.toml as shipped but for the threshold, the seed, the wind
-mode (sampled, worst-case) and logging (off), flown by `run_campaign` into a temporary
+mode (sampled, worst-case), logging (off) and its paired flights without the controller
+(off: they do not depend on the threshold), flown by `run_campaign` into a temporary
 folder: at every threshold the same starts, winds and pilot commands (a paired sweep).
 About 25 s a campaign of 200 runs with 2 workers on this machine once the envelope is
 cached. Not a speed benchmark: the measurement behind the default threshold (README, "The
@@ -25,11 +26,13 @@ SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "careless-pilo
 
 
 def variant(text, margin, seed, wind):
-    """careless-pilot.toml's text with the threshold, seed and wind mode set, logging off."""
+    """careless-pilot.toml's text with the threshold, seed and wind mode set, logging and
+    the flights without the controller off."""
     edits = ((r"(?m)^margin = 0\.05\nhysteresis = ", f"margin = {margin}\nhysteresis = "),  # [controller]'s
              (r"(?m)^seed = \d+$", f"seed = {seed}"),
              (r'(?m)^mode = "sampled"$', f'mode = "{wind}"'), (r"(?m)^mcap = true$", "mcap = false"),
-             (r"(?m)^rerun = true$", "rerun = false"))
+             (r"(?m)^rerun = true$", "rerun = false"),
+             (r"(?m)^compare_without = true$", "compare_without = false"))
     for pattern, line in edits:
         text, n = re.subn(pattern, line, text)
         if n != 1:

@@ -18,7 +18,9 @@ worker that flew it, under `OUT/runs/` (on a cluster: a folder the workers can w
 at the same path; each attempt writes its own `run-K.mcap.<tag>.part` until the log is
 complete, since a task cancelled on the cluster may still be flying beside its
 resubmission). Run K depends on (seed, K) alone, so the rows are the same whatever
-flies them and in whatever order.
+flies them and in whatever order. With [controller] compare_without each run K is two
+Tasks, flown side by side: as written, and again with the controller off, whose row goes
+to the store's table runs_without_controller and whose log to runs-without-controller/.
 
 A worker that dies in a run (SIGKILL, the out-of-memory killer, a crash in native code;
 on Dask a lost worker) costs that run one attempt: the runs in flight are flown again (in
@@ -73,10 +75,11 @@ from importlib.metadata import version
 from multiprocessing import connection as mp_connection
 from multiprocessing import get_context
 from pathlib import Path
+from typing import NamedTuple
 
 from testbed import scenario as scenario_mod
 from testbed.errors import InputError
-from testbed.store import FILENAME, Store
+from testbed.store import FILENAME, RUNS, WITHOUT_CONTROLLER, Store, run_name
 from testbed.units import FPS_PER_KT
 
 ENVELOPE_FILE = "envelope.npz"
@@ -93,6 +96,23 @@ WORKER_LOST = "worker died twice (killed by a signal or crashed)"
 TEST_KILL_ENV = "GLIDEBACK_TEST_KILL_RUN"  # test hook only: see _test_kill_armed
 
 
+class Task(NamedTuple):
+    """One run to fly: run K of the scenario, for the store's table `table` (RUNS: the
+    scenario as written; WITHOUT_CONTROLLER: run K again with the controller off)."""
+
+    run_index: int
+    table: str = RUNS
+
+    def __str__(self):
+        return f"run {self.run_index}" + (" without the controller" if self.table == WITHOUT_CONTROLLER else "")
+
+
+def tables_of(scn):
+    """The store tables a scenario's campaign fills: RUNS, and WITHOUT_CONTROLLER with
+    [controller] compare_without."""
+    return (RUNS, WITHOUT_CONTROLLER) if scn.raw["controller"]["compare_without"] else (RUNS,)
+
+
 def code_version():
     """The package version and a digest of the reach and testbed sources."""
     root = Path(__file__).resolve().parent.parent
@@ -105,8 +125,9 @@ def code_version():
 
 @dataclass(frozen=True)
 class CampaignResult:
-    """What a call flew: the folder, the runs stored in all (of `total`), the runs flown
-    now, the landed runs stored, whether it stopped before the end (a signal or max_runs),
+    """What a call flew: the folder, the runs stored in all (of `total`: [campaign] runs,
+    twice with [controller] compare_without), the runs flown now, the landed runs stored
+    of the scenario as written (table RUNS), whether it stopped before the end (a signal or max_runs),
     the signal that stopped it (signal.SIGINT or SIGTERM; 0 for none), and why a Dask
     cluster stopped it (ClusterLost's message; empty for none)."""
 
@@ -192,13 +213,18 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
         raise
 
     with store:
-        total = scn.raw["campaign"]["runs"]
-        done = store.done()
-        missing = [k for k in range(total) if k not in done]
+        runs, tables = scn.raw["campaign"]["runs"], tables_of(scn)
+        total = runs * len(tables)
+        done = {table: store.done(table) for table in tables}
+        # run K's flights side by side, so that a campaign stopped part way holds pairs
+        missing = [Task(k, table) for k in range(runs) for table in tables if k not in done[table]]
         todo = missing if max_runs is None else missing[:max_runs]
-        landed = sum(1 for r in store.rows() if r["landed"])
-        progress(f"campaign {scn.name!r}: {total} runs, {len(done)} stored, flying {len(todo)} into {out_dir}")
-        bar = _Progress(total, len(done), landed, progress)
+        stored_before = sum(map(len, done.values()))
+        landed = {table: sum(1 for r in store.rows(table) if r["landed"]) for table in tables}
+        compared = f" ({runs} each with the controller and without it)" if len(tables) > 1 else ""
+        progress(f"campaign {scn.name!r}: {total} runs{compared}, {stored_before} stored, flying {len(todo)} "
+                 f"into {out_dir}")
+        bar = _Progress(total, stored_before, landed, progress)
         local = scheduler is None and local_workers > 1 and len(todo) > 1
         pool, rerun_log, stop_signal, lost = None, None, 0, ""
         try:
@@ -207,14 +233,15 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
                     pool = _Pool(local_workers, scn, env, env_path, out_dir, todo, progress,
                                  verified)
                 if scn.raw["logging"]["rerun"] and todo:
-                    rerun_log = _Recording(out_dir, scn, env, store.campaign(), done)
+                    rerun_log = _Recording(out_dir, scn, env, store.campaign(),
+                                           [run_name(k, table) for table in tables for k in sorted(done[table])])
 
-                def finished(row, record):
+                def finished(task, row, record):
                     with _atomic():  # a signal waits until the row and its rerun entry are both stored
-                        store.add(row)
+                        store.add(row, task.table)
                         if rerun_log is not None and record is not None:
                             rerun_log.add(record)
-                        bar.update(row)
+                        bar.update(task, row)
 
                 if scheduler is not None:
                     _fly_dask(scheduler, security, scn, env, env_path, out_dir, todo, finished, progress)
@@ -241,18 +268,18 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
         except BaseException as exc:
             if rerun_log is not None:
                 rerun_log.close(error=exc)
-            if created and not store.done():  # e.g. no initial state can be drawn: leave nothing behind
+            if created and not any(store.done(table) for table in tables):  # e.g. no start can be drawn: leave nothing
                 store.close()
                 shutil.rmtree(out_dir, ignore_errors=True)
             raise
         if rerun_log is not None:
             rerun_log.close()
-        stored = len(store.done())
+        stored = sum(len(store.done(table)) for table in tables)
     complete = stored == total
     if report and complete:
         from testbed.report import write_report
         write_report(out_dir, csv=True, progress=progress, envelope=env)  # env is envelope.npz's (same key)
-    return CampaignResult(out_dir, stored, total, bar.flown, bar.landed, bool(stop_signal) or not complete,
+    return CampaignResult(out_dir, stored, total, bar.flown, bar.landed[RUNS], bool(stop_signal) or not complete,
                           stop_signal, lost)
 
 
@@ -290,17 +317,19 @@ class _Recording:
     recording id, derived from the campaign's store row (scenario digest and start time),
     and each file's layout lists every run stored so far (stored: the run indices already
     in the store, for a resumed campaign), so that `rerun campaign*.rrd` shows the
-    campaign as one recording. Rows are decimated as the MCAP logs are ([logging]
+    campaign as one recording (the runs flown without the controller as
+    runs/K-without-controller). Rows are decimated as the MCAP logs are ([logging]
     every_steps)."""
 
     def __init__(self, out_dir, scn, env, campaign_row, stored):
+        """stored: the names (testbed.store.run_name) of the runs already stored."""
         from testbed.report import envelope_profile_strips
         self.out_dir, self.box_ft = out_dir, scn.raw["touchdown"]["half_length_ft"]
         self.strips = envelope_profile_strips(env, scn.raw["flight_domain"])
         self.every = scn.raw["logging"]["every_steps"]
         self.recording_id = str(uuid.uuid5(uuid.NAMESPACE_URL, "glideback-campaign:" + campaign_row["scenario_sha256"]
                                            + ":" + campaign_row["started_utc"]))
-        self.all_runs = [str(k) for k in sorted(stored)]
+        self.all_runs = list(stored)
         self.log = self._open()
 
     def _open(self):
@@ -349,17 +378,19 @@ def _worker_envelope(path, verified):
     return envelope_mod.load(path, verify=_identity(path) != verified)
 
 
-def _fly_one(scn, env, env_path, out_dir, k, rerun, part_tag=""):
-    """One run through testbed.flyrun: (row, its FlightData for the rerun recording or None)."""
+def _fly_one(scn, env, env_path, out_dir, task, rerun, part_tag=""):
+    """One run (a Task) through testbed.flyrun: (row, its FlightData for the rerun
+    recording or None)."""
     from testbed.flyrun import fly_run
-    result = fly_run(scn, k, out_dir, env, envelope_path=env_path, log_rerun_record=rerun, log_part_tag=part_tag)
+    result = fly_run(scn, task.run_index, out_dir, env, envelope_path=env_path, log_rerun_record=rerun,
+                     log_part_tag=part_tag, table=task.table)
     return result if rerun else (result, None)
 
 
 def _fly_serial(scn, env, env_path, out_dir, todo, finished):
     rerun = scn.raw["logging"]["rerun"]
-    for k in todo:
-        finished(*_fly_one(scn, env, env_path, out_dir, k, rerun))
+    for task in todo:
+        finished(task, *_fly_one(scn, env, env_path, out_dir, task, rerun))
 
 
 # what every local worker imports, once in the forkserver its processes are forked from
@@ -500,15 +531,16 @@ def _die(signum):
     os.kill(os.getpid(), signum)
 
 
-def _worker_fly(k):
+def _worker_fly(task):
+    task = Task(*task)
     w = _WORKER
-    if w.get("stop"):  # before the track names run k: the pool is going down, k is not to blame
+    if w.get("stop"):  # before the track names the task: the pool is going down, it is not to blame
         _die(w["stop"])
     try:
         w["flying"] = True
-        w["track"].write_text(str(k))  # read by the parent only if this process dies
-        doomed = _test_kill_armed(k, w["out_dir"], w["test_kill"])
-        result = _fly_one(w["scn"], w["env"], w["env_path"], w["out_dir"], k, w["scn"].raw["logging"]["rerun"])
+        w["track"].write_text(f"{task.run_index} {task.table}")  # read by the parent only if this process dies
+        doomed = _test_kill_armed(task, w["out_dir"], w["test_kill"])
+        result = _fly_one(w["scn"], w["env"], w["env_path"], w["out_dir"], task, w["scn"].raw["logging"]["rerun"])
     except Terminated:  # the log is finalised by now: die of the signal, as the pool expects
         _die(signal.SIGTERM)
     finally:  # a run that raised (no start could be drawn) leaves the worker idle too
@@ -546,7 +578,7 @@ class _Pool:
 
     def _fill(self):
         while self.queue and len(self.pending) < IN_FLIGHT_PER_WORKER * self.workers:
-            future = self.pool.submit(_worker_fly, self.queue[-1])
+            future = self.pool.submit(_worker_fly, tuple(self.queue[-1]))
             self.pending[future] = self.queue.pop()
 
     def fly(self, finished):
@@ -555,23 +587,24 @@ class _Pool:
             if broken is None:
                 return
             in_flight, dead, stored, shutdown_s = broken
-            blamed = {k: how for k, how in dead.items() if k in in_flight}
+            blamed = {task: how for task, how in dead.items() if task in in_flight}
             if not blamed and not stored:
-                raise RuntimeError(f"worker processes died before flying any run (runs {in_flight} in flight); "
+                raise RuntimeError(f"worker processes died before flying any run ({_tasks(in_flight)} in flight); "
                                    "the finished runs are stored, and --resume with --workers 1 flies the rest in "
                                    "this process")
-            for k, how in blamed.items():
-                self.deaths.setdefault(k, []).append(how)
+            for task, how in blamed.items():
+                self.deaths.setdefault(task, []).append(how)
             retry = []
-            for k in in_flight:
-                if len(self.deaths.get(k, ())) >= MAX_ATTEMPTS:
-                    finished(_lost_row(self.scn, self.env, k, _death_story(k, self.deaths[k], "process pool")), None)
+            for task in in_flight:
+                if len(self.deaths.get(task, ())) >= MAX_ATTEMPTS:
+                    finished(task, _lost_row(self.scn, self.env, task.run_index,
+                                             _death_story(task, self.deaths[task], "process pool")), None)
                 else:
-                    retry.append(k)
+                    retry.append(task)
             self.queue.extend(reversed(retry))
-            how = "; ".join(f"run {k}: {how}" for k, how in sorted(blamed.items())) or "between runs"
+            how = "; ".join(f"{task}: {how}" for task, how in sorted(blamed.items())) or "between runs"
             self.progress(f"a worker process died ({how}); pool shut down in {shutdown_s:.2f} s, "
-                          f"runs {retry} flown again in a new pool")
+                          f"{_tasks(retry)} flown again in a new pool")
             if not self.queue:
                 return
             self._start()
@@ -591,8 +624,7 @@ class _Pool:
                         broken = True
                         continue
                     result = future.result()  # any other exception (e.g. InputError) stops the campaign
-                    del self.pending[future]
-                    finished(*result)
+                    finished(self.pending.pop(future), *result)
                     stored += 1
                 if broken:
                     raise BrokenProcessPool
@@ -646,8 +678,16 @@ class _Pool:
         self.tracks.cleanup()
 
 
+def _tasks(tasks):
+    """A list of Tasks for a message: "runs [3, 4]", or each named ("run 3, run 3
+    without the controller") where a comparison is flown."""
+    if all(task.table == RUNS for task in tasks):
+        return f"runs {[task.run_index for task in tasks]}"
+    return ", ".join(map(str, tasks))
+
+
 def _dead_runs(processes, tracks, reaped=()):
-    """{run index: how its worker died} for the workers of a broken pool that died on their
+    """{Task: how its worker died} for the workers of a broken pool that died on their
     own. The pool terminates (SIGTERM) the survivors once one dies, so SIGTERM deaths are
     counted only when no worker died otherwise; workers killed by _Pool._reap never are."""
     died = {p.pid: p.exitcode for p in processes if p.exitcode not in (0, None) and p.pid not in reaped}
@@ -655,9 +695,9 @@ def _dead_runs(processes, tracks, reaped=()):
     runs = {}
     for pid, code in own.items():
         track = Path(tracks, str(pid))
-        text = track.read_text().strip() if track.is_file() else ""
-        if text:
-            runs[int(text)] = f"pid {pid} {_exit_name(code)}"
+        text = track.read_text().split() if track.is_file() else ""
+        if text:  # "K TABLE", written by _worker_fly
+            runs[Task(int(text[0]), text[1])] = f"pid {pid} {_exit_name(code)}"
     return runs
 
 
@@ -670,13 +710,14 @@ def _exit_name(code):
     return f"exited with code {code}"
 
 
-def _death_story(k, deaths, where):
-    """The traceback column of a run lost with its workers."""
-    head = (f"run {k} was never finished: the {where} worker flying it died on each of its "
+def _death_story(task, deaths, where):
+    """The traceback column of a run (a Task) lost with its workers."""
+    head = (f"{task} was never finished: the {where} worker flying it died on each of its "
             f"{len(deaths)} attempts, so it was not tried again:")
     lines = [head, *(f"  attempt {i}: {how}" for i, how in enumerate(deaths, 1))]
+    alone = f"--run {task.run_index}" + (" --without-controller" if task.table == WITHOUT_CONTROLLER else "")
     lines.append("SIGKILL is an outside kill or the kernel's out-of-memory killer; SIGSEGV, SIGBUS or SIGABRT a crash "
-                 f"in native code (JSBSim, numba). `glideback fly SCENARIO --run {k}` flies it alone in one process.")
+                 f"in native code (JSBSim, numba). `glideback fly SCENARIO {alone}` flies it alone in one process.")
     return "\n".join(lines) + "\n"
 
 
@@ -695,16 +736,18 @@ def _lost_row(scn, env, k, story):
     return row
 
 
-def _test_kill_armed(k, out_dir, spec):
+def _test_kill_armed(task, out_dir, spec):
     """Test hook, inert unless `spec` ($GLIDEBACK_TEST_KILL_RUN in the campaign's or the
-    Dask worker's environment) is set: "K" kills (SIGKILL) the worker flying run K on its first attempt, "K:always" on every
-    attempt; each kill appends the worker's pid to OUT/.test-kills-K (so a retry knows it
-    is one). -> True when this attempt dies: 10 ms into the flight, or at its end."""
+    Dask worker's environment) is set: "K" kills (SIGKILL) the worker flying run K (of
+    table RUNS) on its first attempt, "K:always" on every attempt; each kill appends the
+    worker's pid to OUT/.test-kills-K (so a retry knows it is one). -> True when this
+    attempt dies: 10 ms into the flight, or at its end."""
     if not spec:
         return False
     run, _, mode = spec.partition(":")
+    k = task.run_index
     marker = Path(out_dir, f".test-kills-{k}")
-    if int(run) != k or (mode != "always" and marker.exists()):
+    if task.table != RUNS or int(run) != k or (mode != "always" and marker.exists()):
         return False
     with marker.open("a") as f:
         f.write(f"{os.getpid()}\n")
@@ -724,15 +767,15 @@ _DASK_ENVELOPES = {}
 _DASK_RUN_LOCK = threading.Lock()
 
 
-def _dask_fly(scn, env_bytes, env_sha, out_dir, k):
-    """A Dask task: run K with the envelope whose file bytes were scattered to the worker
+def _dask_fly(scn, env_bytes, env_sha, out_dir, task):
+    """A Dask task: a run (a Task as a tuple) with the envelope whose file bytes were scattered to the worker
     (loaded once per worker process, checked against its SHA-256), one run at a time per
     process (_DASK_RUN_LOCK)."""
     with _DASK_RUN_LOCK:
-        return _dask_fly_locked(scn, env_bytes, env_sha, out_dir, k)
+        return _dask_fly_locked(scn, env_bytes, env_sha, out_dir, Task(*task))
 
 
-def _dask_fly_locked(scn, env_bytes, env_sha, out_dir, k):
+def _dask_fly_locked(scn, env_bytes, env_sha, out_dir, task):
     cached = _DASK_ENVELOPES.get(env_sha)
     if cached is None:
         from testbed import envelope as envelope_mod
@@ -754,10 +797,10 @@ def _dask_fly_locked(scn, env_bytes, env_sha, out_dir, k):
                 pass
         cached = _DASK_ENVELOPES[env_sha] = (env, env_path)
     env, env_path = cached
-    doomed = _test_kill_armed(k, out_dir, os.environ.get(TEST_KILL_ENV))
-    # a task cancelled on the cluster may still be flying run k while its resubmission
+    doomed = _test_kill_armed(task, out_dir, os.environ.get(TEST_KILL_ENV))
+    # a task cancelled on the cluster may still be flying its run while its resubmission
     # does (Dask cannot stop a running task): each attempt writes its own log until done
-    result = _fly_one(scn, env, env_path, out_dir, k, scn.raw["logging"]["rerun"], uuid.uuid4().hex[:12])
+    result = _fly_one(scn, env, env_path, out_dir, task, scn.raw["logging"]["rerun"], uuid.uuid4().hex[:12])
     if doomed:
         _sigkill()
     return result
@@ -787,9 +830,9 @@ def _fly_dask(address, security, scn, env, env_path, out_dir, todo, finished, pr
         target = str(out_dir.resolve())  # the workers' working folders are not ours
         runs, losses = {}, {}
 
-        def submit(k):
-            future = client.submit(_dask_fly, scn, env_future, sha, target, k, pure=False)
-            runs[future] = k
+        def submit(task):
+            future = client.submit(_dask_fly, scn, env_future, sha, target, tuple(task), pure=False)
+            runs[future] = task
             return future
 
         queue = list(reversed(todo))
@@ -811,7 +854,7 @@ def _fly_dask(address, security, scn, env, env_path, out_dir, todo, finished, pr
                 watch.check(bool(done))
                 for future in done:
                     pending.discard(future)
-                    k = runs.pop(future)
+                    task = runs.pop(future)
                     try:
                         result = future.result(timeout=RESULT_FETCH_S)
                     except TimeoutError:
@@ -819,18 +862,18 @@ def _fly_dask(address, security, scn, env, env_path, out_dir, todo, finished, pr
                         # before we fetched it: Dask waits to recompute it, perhaps for ever (a
                         # clean-clone CI run hung here 600 s); not the run's failure, so flown again
                         future.cancel()
-                        progress(f"run {k}: its result was lost with its Dask worker; submitted again")
-                        pending.add(submit(k))
+                        progress(f"{task}: its result was lost with its Dask worker; submitted again")
+                        pending.add(submit(task))
                         continue
                     except (KilledWorker, CancelledError) as exc:
-                        losses.setdefault(k, []).append("".join(traceback.format_exception_only(exc)).strip())
-                        if len(losses[k]) < MAX_ATTEMPTS:
+                        losses.setdefault(task, []).append("".join(traceback.format_exception_only(exc)).strip())
+                        if len(losses[task]) < MAX_ATTEMPTS:
                             lost = "worker was lost" if isinstance(exc, KilledWorker) else "task was cancelled"
-                            progress(f"run {k}: its Dask {lost} ({type(exc).__name__}); submitted again")
-                            pending.add(submit(k))
+                            progress(f"{task}: its Dask {lost} ({type(exc).__name__}); submitted again")
+                            pending.add(submit(task))
                             continue
-                        result = (_lost_row(scn, env, k, _death_story(k, losses[k], "Dask")), None)
-                    finished(*result)
+                        result = (_lost_row(scn, env, task.run_index, _death_story(task, losses[task], "Dask")), None)
+                    finished(task, *result)
                     if queue:
                         pending.add(submit(queue.pop()))
         except BaseException:
@@ -933,24 +976,27 @@ class _Progress:
     WIDTH = 20
 
     def __init__(self, total, stored, landed, out):
-        self.total, self.stored, self.landed, self.out = total, stored, landed, out
+        """landed: {table: runs landed already stored}, for each table the campaign fills."""
+        self.total, self.stored, self.landed, self.out = total, stored, dict(landed), out
         self.flown, self.started = 0, time.monotonic()
 
-    def update(self, row):
+    def update(self, task, row):
         self.flown += 1
         self.stored += 1
-        self.landed += 1 if row["landed"] else 0
+        self.landed[task.table] += 1 if row["landed"] else 0
         elapsed = time.monotonic() - self.started
         eta = (self.total - self.stored) * elapsed / self.flown
         fill = round(self.WIDTH * self.stored / self.total)
+        landed = f"{self.landed[RUNS]} landed" + (f", {self.landed[WITHOUT_CONTROLLER]} without the controller"
+                                                  if WITHOUT_CONTROLLER in self.landed else "")
         self.out(f"[{'#' * fill}{'.' * (self.WIDTH - fill)}] {self.stored}/{self.total} runs, "
-                 f"{self.landed} landed, ETA {_clock(eta)} | {_describe(row)}")
+                 f"{landed}, ETA {_clock(eta)} | {_describe(row, task)}")
 
 
-def _describe(row):
+def _describe(row, task):
     m = row["margin0"]
     margin = "off the grid" if m is None or math.isnan(m) else f"margin {m:+.3f}"
-    what = f"run {row['run_index']} ({row['grp']}, {margin}): {row['outcome']}"
+    what = f"{task} ({row['grp']}, {margin}): {row['outcome']}"
     if row["reason"]:
         what += f" ({row['reason']})"
     if row["td_x_ft"] is not None:

@@ -88,6 +88,7 @@ def build_parser():
     fly.add_argument("scenario", help="scenario file (TOML)")
     fly.add_argument("--run", dest="run_index", type=int, required=True, metavar="K", help="the run index: its initial state and wind are drawn from the scenario's seed and K")
     fly.add_argument("--out", help="output folder for run.mcap and run.rrd (default runs/<scenario name>-fly/run-K)")
+    fly.add_argument("--without-controller", action="store_true", help="fly run K with the safety controller off (the same start, wind and nominal commands): the twin a campaign flies with [controller] compare_without")
     fly.set_defaults(run=_fly)
     view = sub.add_parser("view", help="open a rerun recording (.rrd) in the rerun viewer")
     view.add_argument("file", help="the .rrd file, or a campaign folder (all its .rrd files, one recording)")

@@ -48,6 +48,7 @@ from testbed.record import FlightRecord
 from testbed.scenario import check_initial_box
 from testbed.sim import RLVSim
 from testbed.slow_slices import has_speed_axis, slow_margins
+from testbed.store import LOG_FOLDERS, RUNS, WITHOUT_CONTROLLER, run_name
 from testbed.stretch import to_grid, to_physical
 from testbed.units import FPS_PER_KT, RAD_PER_DEG
 from testbed.winds import WindProfile, sample_profile
@@ -175,13 +176,17 @@ def _controller(setup_):
 
 
 def fly_run(scenario, run_index, out_dir, envelope, envelope_path=None, log_mcap=None, log_rerun_record=False,
-            log_part_tag=""):
+            log_part_tag="", table=RUNS):
     """Fly run K of the scenario in JSBSim, closed loop; returns one results row (a dict
     with exactly RUN_COLUMNS).
 
-    out_dir: the campaign folder; the MCAP log goes to out_dir/runs/run-K.mcap when
-    log_mcap is None and [logging] mcap is true, or when log_mcap is True; log_mcap may
-    also be the path of the file itself (`glideback fly` writes run.mcap), or False.
+    table: the store's table the row goes to (testbed.store): RUNS flies the scenario as
+    written; WITHOUT_CONTROLLER flies run K with the safety controller off (its start,
+    wind and nominal commands are run K's all the same: [controller] compare_without).
+    out_dir: the campaign folder; the MCAP log goes to out_dir/runs/run-K.mcap (under
+    runs-without-controller/ for WITHOUT_CONTROLLER) when log_mcap is None and [logging]
+    mcap is true, or when log_mcap is True; log_mcap may also be the path of the file
+    itself (`glideback fly` writes run.mcap), or False.
     envelope_path: the envelope file, for the log's metadata. log_rerun_record: return
     (row, FlightData) instead, the flight for the campaign's rerun recording (picklable).
     log_part_tag: the MCAP log is written as run-K.mcap.<tag>.part until it is complete
@@ -192,14 +197,17 @@ def fly_run(scenario, run_index, out_dir, envelope, envelope_path=None, log_mcap
     s = setup(scenario, envelope, envelope_path)
     if log_mcap is None:
         log_mcap = bool(scenario.raw["logging"]["mcap"])
-    mcap_path = (Path(out_dir) / "runs" / f"run-{run_index}.mcap") if log_mcap is True else (
+    if table not in LOG_FOLDERS:
+        raise ValueError(f"table {table!r}: expected one of {', '.join(LOG_FOLDERS)}")
+    mcap_path = (Path(out_dir) / LOG_FOLDERS[table] / f"run-{run_index}.mcap") if log_mcap is True else (
         Path(log_mcap) if log_mcap else None)
     rngs = streams(scenario, run_index)
     state0, margin0, group = initial_state(scenario, envelope, run_index, rngs["initial"])
     wind = _wind(s, rngs["wind"])
     guidance = _guidance(s, rngs["pilot"])
     worst = scenario.raw["wind_sampling"]["mode"] == "worst-case"
-    controller = _controller(s) if (scenario.raw["controller"]["enabled"] or worst) else None
+    filtering = bool(scenario.raw["controller"]["enabled"]) and table != WITHOUT_CONTROLLER
+    controller = _controller(s) if (filtering or worst) else None
     turb = TURBULENCE[scenario.raw["wind_sampling"]["turbulence"]]
     if turb is not None:
         turb = (turb[0], turb[1], int(rngs["turbulence"].integers(1, 2**31 - 1)))
@@ -209,19 +217,21 @@ def fly_run(scenario, run_index, out_dir, envelope, envelope_path=None, log_mcap
                                     (d.min_alpha_rad, d.max_alpha_rad)),
                  runway=scenario.runway, wind0=wind0, dt=1.0 / scenario.raw["sim"]["rate_hz"],
                  aircraft_root=s.aircraft_root, turbulence=turb)
-    record = FlightRecord({**s.metadata, "run_index": int(run_index), "group": group,
-                           "margin0": margin0 if math.isfinite(margin0) else None})
+    record = FlightRecord({**s.metadata, "run_index": int(run_index), "table": table, "group": group,
+                           "margin0": margin0 if math.isfinite(margin0) else None,
+                           **({"controller": False} if table == WITHOUT_CONTROLLER else {})})
     record.event(0.0, "start", group=group, state0=[float(v) for v in state0],
                  margin0=margin0 if math.isfinite(margin0) else None)
     if mcap_path is not None:
         mcap_path.parent.mkdir(parents=True, exist_ok=True)
         with McapRunWriter(mcap_path, record, every=scenario.raw["logging"]["every_steps"],
                            part_tag=log_part_tag) as writer:
-            end = _loop(s, sim, record, guidance, controller, wind, worst, writer, wall0)
+            end = _loop(s, sim, record, guidance, controller if filtering else None, wind, worst, writer, wall0,
+                        controller)
     else:
-        end = _loop(s, sim, record, guidance, controller, wind, worst, None, wall0)
+        end = _loop(s, sim, record, guidance, controller if filtering else None, wind, worst, None, wall0, controller)
     data = record.finish()
-    row = _row(s, run_index, state0, margin0, group, data, sim, controller, end, wall0)
+    row = _row(s, run_index, state0, margin0, group, data, sim, controller if filtering else None, end, wall0)
     return (row, data) if log_rerun_record else row
 
 
@@ -234,15 +244,17 @@ class _End:
     traceback: str = ""
 
 
-def _loop(s, sim, record, guidance, controller, wind, worst, writer, wall0):
+def _loop(s, sim, record, guidance, controller, wind, worst, writer, wall0, wind_oracle):
     """Fly until the flight ends; records every guidance step (and the final sample) and
-    the events. Returns the _End."""
+    the events. controller: the SafetyController that filters the nominal command, or
+    None; wind_oracle: the one whose worst_wind the worst-case wind mode flies (the
+    controller, or an unused one with the controller off). Returns the _End."""
     scn = s.scenario
     raw = scn.raw
     every = round(raw["sim"]["rate_hz"] / raw["guidance"]["rate_hz"])
     t_max, wall_max = raw["sim"]["max_time_s"], raw["sim"]["max_wall_s"]
     envelope, domain, source = s.envelope, scn.domain, raw["controller"]["source"]
-    filtering = bool(raw["controller"]["enabled"])
+    filtering = controller is not None
     decide = controller.decide if filtering else None
     append, clock, isfinite = record.append, time.perf_counter, math.isfinite
     sample = sim.read()
@@ -252,7 +264,7 @@ def _loop(s, sim, record, guidance, controller, wind, worst, writer, wall0):
         while True:
             state, t = sample.state, sample.t
             if worst:
-                sim.set_wind(*controller.worst_wind(state))
+                sim.set_wind(*wind_oracle.worst_wind(state))
             elif wind is not None:
                 sim.set_wind(*wind(state[0]))
             nominal_alpha, nominal_bank = guidance(sample)
@@ -344,7 +356,7 @@ def _row(s, run_index, state0, margin0, group, data, sim, controller, end, wall0
         row.update(td_t_s=float(td.t), td_x_ft=float(td.x), td_y_ft=float(td.y), td_sink_fps=float(td.sink_rate),
                    td_speed_fps=float(td.V), td_psi_rad=float(td.psi), **{column: int(end.checks[name][2]) for name, column in _CHECKS})
     row["landed"] = int(end.outcome == "landed")
-    spans = list(controller.interventions) if (controller is not None and raw["controller"]["enabled"]) else []
+    spans = list(controller.interventions) if controller is not None else []
     t_end = float(data.t[-1]) if len(data) else 0.0
     row.update(interventions=len(spans),
                intervention_s=float(sum((t_end if b is None else b) - a for a, b in spans)),
@@ -392,15 +404,16 @@ def envelope_slice(envelope, points_h=41, per_cell_x=2):
     return np.concatenate(out)
 
 
-def default_out(name, run_index):
-    """`glideback fly`'s default folder, runs/<name>-fly/run-K: beside the campaign's
-    runs/<name>, not in it (a campaign refuses a folder that holds anything but itself)."""
-    return Path("runs") / f"{name}-fly" / f"run-{run_index}"
+def default_out(name, run_index, table=RUNS):
+    """`glideback fly`'s default folder, runs/<name>-fly/run-K (run-K-without-controller
+    for the twin without the controller): beside the campaign's runs/<name>, not in it (a
+    campaign refuses a folder that holds anything but itself)."""
+    return Path("runs") / f"{name}-fly" / f"run-{run_name(run_index, table)}"
 
 
 def fly_command(args):
-    """`glideback fly SCENARIO.toml --run K [--out DIR]`: exit code 0 if run K landed
-    within every constraint, 1 otherwise (InputError: 2, by the caller)."""
+    """`glideback fly SCENARIO.toml --run K [--out DIR] [--without-controller]`: exit code
+    0 if run K landed within every constraint, 1 otherwise (InputError: 2, by the caller)."""
     from testbed import scenario as scenario_module
     from testbed.rerunlog import write_rerun
 
@@ -411,16 +424,19 @@ def fly_command(args):
         raise InputError(f"{scn.source}: --run {args.run_index}: the scenario has runs 0 to {runs - 1} ([campaign] runs = {runs})")
     problem = envelope_module.Problem.from_scenario(scn)
     env, env_path, _loaded = envelope_module.compute_or_load(problem, envelope_module.cache_dir(), progress=lambda m: print(m, flush=True))
-    out = Path(args.out) if args.out else default_out(scn.name, args.run_index)
+    table = WITHOUT_CONTROLLER if args.without_controller else RUNS
+    out = Path(args.out) if args.out else default_out(scn.name, args.run_index, table)
     # fly_run makes `out` when it opens the log, after every input check: a bad input leaves no folder
-    row, data = fly_run(scn, args.run_index, out, env, env_path, log_mcap=out / "run.mcap", log_rerun_record=True)
+    row, data = fly_run(scn, args.run_index, out, env, env_path, log_mcap=out / "run.mcap", log_rerun_record=True,
+                        table=table)
     write_rerun(out / "run.rrd", [data], runway_box_ft=scn.touchdown.x_half_ft, envelope_slice=envelope_slice(env),
                 every=scn.raw["logging"]["every_steps"])
     raw = scn.raw
     print(f"run {args.run_index} of {scn.name}: start {row['grp']} (margin {row['margin0']:.3f}) at h = {row['h0_ft']:.0f} ft, "
           f"x = {row['x0_ft']:.0f} ft, y = {row['y0_ft']:.0f} ft, V = {row['v0_fps'] / FPS_PER_KT:.0f} kt, "
           f"gamma = {math.degrees(row['gamma0_rad']):.1f} deg, psi = {math.degrees(row['psi0_rad']):.1f} deg; "
-          f"{raw['guidance']['nominal']} guidance, controller {'on' if raw['controller']['enabled'] else 'off'}, "
+          f"{raw['guidance']['nominal']} guidance, controller "
+          f"{'on' if raw['controller']['enabled'] and table == RUNS else 'off'}, "
           f"wind {row['wind_mode']} (mean {row['wind_mean_wx_fps']:.1f}, {row['wind_mean_wy_fps']:.1f} ft/s, "
           f"max {row['wind_max_fps']:.1f} ft/s), turbulence {raw['wind_sampling']['turbulence']}")
     touchdowns = [e for e in data.events if e.kind == "touchdown"]

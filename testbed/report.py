@@ -8,6 +8,14 @@ landed (touchdown within every constraint), the success rate with its 95 % Wilso
 interval, the outcome counts, the violation rate of each touchdown constraint among the
 runs that touched down, failure reasons, and the safety controller's interventions.
 
+With [controller] compare_without the runs flown again without the controller (the
+store's table runs_without_controller) are summed up the same way under
+`without_controller`, and `paired` compares each run K with its twin: landed with the
+controller and not without it, the reverse, both, neither, and McNemar's exact test of
+the discordant pairs (two-sided), per group and over all; `results-without-controller.csv`
+and the plot `with_and_without_controller.png` (success rates with their intervals, per
+group) come with them.
+
 Plots (matplotlib, Agg backend, no display needed): touchdown dispersion over the runway
 box, sink-rate and touchdown-speed histograms with their limits, success against the
 initial margin, and ground tracks and height profiles over envelope slices, read from the
@@ -27,7 +35,7 @@ from testbed import scenario as scenario_mod
 from testbed.envelope import load, unconverged
 from testbed.errors import InputError
 from testbed.slow_slices import slow_margins
-from testbed.store import FILENAME, Store
+from testbed.store import FILENAME, WITHOUT_CONTROLLER, Store
 from testbed.units import FPS_PER_KT
 
 GROUPS = ("inside", "boundary", "outside")
@@ -38,14 +46,16 @@ MAX_TRACKS = 200          # trajectories drawn at most (the first run indices)
 
 
 def wilson_interval(successes, n, z=Z95):
-    """The Wilson score interval [low, high] of a binomial proportion; [0, 1] for n = 0."""
+    """The Wilson score interval [low, high] of a binomial proportion; [0, 1] for n = 0.
+    At 0 of n the low end is 0 and at n of n the high end 1 exactly (the formula gives
+    them but for round-off: 1.4e-17 at 0 of 24)."""
     if n == 0:
         return [0.0, 1.0]
     p = successes / n
     denom = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return [max(0.0, centre - half), min(1.0, centre + half)]
+    return [0.0 if successes == 0 else max(0.0, centre - half), 1.0 if successes == n else min(1.0, centre + half)]
 
 
 def _stats(rows):
@@ -76,16 +86,57 @@ def _finite_min(values):
     return min(finite) if finite else None
 
 
-def summarize(rows, campaign):
-    """The summary dict of the stored rows of a campaign (its campaign-table row)."""
-    raw = _raw(campaign)
-    initial = raw["initial"]
+def _by_group(rows):
     by_group = {g: [] for g in GROUPS}
     for r in rows:
         if r["grp"] not in by_group:
             raise ValueError(f"run {r['run_index']}: group {r['grp']!r}, expected one of {', '.join(GROUPS)}")
         by_group[r["grp"]].append(r)
+    return by_group
+
+
+def mcnemar_p(only_with, only_without):
+    """McNemar's exact two-sided p-value of a paired comparison: the discordant pairs are
+    binomial(only_with + only_without, 1/2) when both arms land alike; 1 with none."""
+    from scipy.stats import binomtest
+    n = only_with + only_without
+    return 1.0 if n == 0 else float(binomtest(only_with, n, 0.5).pvalue)
+
+
+def _paired(rows, twins):
+    """The paired counts of rows (with the controller) against their twins (dicts by run
+    index), over the run indices both hold."""
+    pairs = [(bool(r["landed"]), bool(twins[r["run_index"]]["landed"])) for r in rows if r["run_index"] in twins]
+    only_with = sum(1 for a, b in pairs if a and not b)
+    only_without = sum(1 for a, b in pairs if b and not a)
+    return {"pairs": len(pairs), "both_landed": sum(1 for a, b in pairs if a and b),
+            "landed_only_with_controller": only_with, "landed_only_without_controller": only_without,
+            "neither_landed": sum(1 for a, b in pairs if not (a or b)),
+            "mcnemar_exact_p": mcnemar_p(only_with, only_without)}
+
+
+def compare_without_controller(rows, without):
+    """The `without_controller` and `paired` parts of the summary: the runs flown again
+    without the controller (their stats, per group and over all, as the runs'), and each
+    run K against its twin."""
+    twins = {r["run_index"]: r for r in without}
+    by_group, overall = _by_group(without), _stats(without)
+    mine = _by_group(rows)
+    return ({"runs": len(without), "landed": overall["landed"], "success_rate": overall["success_rate"],
+             "ci95": overall["ci95"], "groups": {g: _stats(rs) for g, rs in by_group.items()}, "all": overall},
+            {"groups": {g: _paired(rs, twins) for g, rs in mine.items()}, "all": _paired(rows, twins)})
+
+
+def summarize(rows, campaign, without=None):
+    """The summary dict of the stored rows of a campaign (its campaign-table row); without:
+    the rows flown again without the controller ([controller] compare_without), or None."""
+    raw = _raw(campaign)
+    initial = raw["initial"]
+    by_group = _by_group(rows)
     overall = _stats(rows)
+    compared = {}
+    if without is not None:
+        compared["without_controller"], compared["paired"] = compare_without_controller(rows, without)
     return {
         "scenario": campaign["name"], "seed": campaign["seed"], "code_version": campaign["code_version"],
         "planned_runs": campaign["runs"], "runs": len(rows), "complete": len(rows) == campaign["runs"],
@@ -95,8 +146,9 @@ def summarize(rows, campaign):
         "limits": dict(raw["touchdown"]),
         "groups": {g: _stats(rs) for g, rs in by_group.items()},
         "all": overall,
-        "wall_s": float(sum(r["wall_s"] or 0.0 for r in rows)),
-        "jsbsim_s": float(sum(r["jsbsim_s"] or 0.0 for r in rows)),
+        **compared,
+        "wall_s": float(sum(r["wall_s"] or 0.0 for r in rows + (without or []))),
+        "jsbsim_s": float(sum(r["jsbsim_s"] or 0.0 for r in rows + (without or []))),
     }
 
 
@@ -148,9 +200,47 @@ def markdown(summary):
     reasons = s["all"]["reasons"]
     lines += ["", "Failure, violation and error reasons (all runs):", ""]
     lines += [f"- {reason}: {n}" for reason, n in reasons.items()] or ["- none"]
+    if "paired" in s:
+        lines += _markdown_compared(s)
+    plots = list(PLOTS) + (["with_and_without_controller"] if "paired" in s else [])
     lines += ["", f"Wall time {s['wall_s']:.1f} s over all runs, of which {s['jsbsim_s']:.1f} s inside JSBSim's stepping.",
-              "", "Plots: " + ", ".join(f"[{p}](plots/{p}.png)" for p in PLOTS), ""]
+              "", "Plots: " + ", ".join(f"[{p}](plots/{p}.png)" for p in plots), ""]
     return "\n".join(lines)
+
+
+def _markdown_compared(s):
+    """summary.md's section on the runs flown again without the controller."""
+    w, paired = s["without_controller"], s["paired"]
+    lines = ["", "## With and without the safety controller", "",
+             f"Every run flown again with the controller off ([controller] compare_without): the same start, wind "
+             f"and nominal commands. {w['runs']} runs flown so.", "",
+             "| start | pairs | landed with | 95 % CI | landed without | 95 % CI | only with | only without | "
+             "McNemar exact p |", "|---|---:|---:|---|---:|---|---:|---:|---:|"]
+    for name in [g for g in GROUPS if paired["groups"][g]["pairs"]] + ["all"]:
+        mine = s["all"] if name == "all" else s["groups"][name]
+        theirs = w["all"] if name == "all" else w["groups"][name]
+        p = paired["all"] if name == "all" else paired["groups"][name]
+        lines.append(f"| {name} | {p['pairs']} | {mine['landed']} of {mine['runs']} | {_ci(mine['ci95'])} | "
+                     f"{theirs['landed']} of {theirs['runs']} | {_ci(theirs['ci95'])} | "
+                     f"{p['landed_only_with_controller']} | {p['landed_only_without_controller']} | "
+                     f"{p['mcnemar_exact_p']:.3g} |")
+    everything = w["all"]
+    kinds = Counter()
+    for reason, n in everything["reasons"].items():
+        if "=" in reason or ":" in reason:  # a failure's: its kind without the figure
+            kinds[reason.split(" = ")[0]] += n
+    lines += ["", "Without the controller (all runs):", "",
+              "- by outcome: " + ", ".join(f"{o.replace('_', ' ')} {n}" for o, n in everything["outcomes"].items()),
+              f"- of its {everything['touchdowns']} touchdowns, the share missing each limit: "
+              + ", ".join(f"{c} {_pct(everything['violation_rates'][c])}" for c in CONSTRAINTS),
+              "- its failures by kind: " + (", ".join(f"{k} {n}" for k, n in kinds.most_common()) or "none")
+              + " (every reason in summary.json, under without_controller)"]
+    return lines
+
+
+def _ci(interval):
+    lo, hi = interval
+    return f"[{100 * lo:.1f}, {100 * hi:.1f}] %"
 
 
 def write_report(out_dir, csv=False, progress=print, envelope=None):
@@ -164,9 +254,13 @@ def write_report(out_dir, csv=False, progress=print, envelope=None):
     out_dir = Path(out_dir)
     with Store.open(out_dir / FILENAME) as store:
         rows, campaign = store.rows(), store.campaign()
+        compared = _raw(campaign)["controller"]["compare_without"]
+        without = store.rows(WITHOUT_CONTROLLER) if compared else None
         if csv:
             progress(f"wrote {store.export_csv(out_dir / 'results.csv')}")
-    summary = summarize(rows, campaign)
+            if compared:
+                progress(f"wrote {store.export_csv(out_dir / 'results-without-controller.csv', WITHOUT_CONTROLLER)}")
+    summary = summarize(rows, campaign, without)
     warnings = None  # no envelope file: not checked
     if envelope is None and (out_dir / "envelope.npz").is_file():
         try:
@@ -184,7 +278,10 @@ def write_report(out_dir, csv=False, progress=print, envelope=None):
     raw = _raw(campaign)
     for name, plot in PLOTS.items():
         plot(plots / f"{name}.png", rows, raw, out_dir, envelope)
-    progress(f"wrote {out_dir / 'summary.json'}, {out_dir / 'summary.md'} and {len(PLOTS)} plots in {plots}")
+    if without is not None:
+        plot_with_and_without(plots / "with_and_without_controller.png", summary)
+    count = len(PLOTS) + (without is not None)
+    progress(f"wrote {out_dir / 'summary.json'}, {out_dir / 'summary.md'} and {count} plots in {plots}")
     return summary
 
 
@@ -354,6 +451,31 @@ def plot_trajectories(path, rows, raw, out_dir, env):
     for ax in (a1, a2):
         ax.grid(alpha=0.3)
     fig.suptitle(f"{drawn} trajectories (slices of the slow envelope (h, x, y, psi))")
+    fig.savefig(path, dpi=100)
+
+
+def plot_with_and_without(path, summary):
+    """The success rate with its 95 % interval per start group and over all, with the
+    controller and without it (the summary's groups and without_controller)."""
+    fig, ax = _figure()
+    names = [g for g in GROUPS if summary["groups"][g]["runs"]] + ["all"]
+    arms = (("with the controller", summary, "tab:green", -0.17),
+            ("without the controller", summary["without_controller"], "tab:red", 0.17))
+    for label, part, colour, shift in arms:
+        stats = [part["all"] if n == "all" else part["groups"][n] for n in names]
+        at = [i + shift for i, st in enumerate(stats) if st["runs"]]
+        rate = [st["success_rate"] for st in stats if st["runs"]]
+        low = [st["success_rate"] - st["ci95"][0] for st in stats if st["runs"]]
+        high = [st["ci95"][1] - st["success_rate"] for st in stats if st["runs"]]
+        ax.bar(at, rate, width=0.32, color=colour, alpha=0.7, label=label)
+        ax.errorbar(at, rate, yerr=[low, high], fmt="none", ecolor="black", capsize=3)
+    ax.set_xticks(range(len(names)), [f"{n}\n({(summary['all'] if n == 'all' else summary['groups'][n])['runs']} runs)"
+                                      for n in names])
+    ax.set_ylabel("landed within every constraint (95 % Wilson interval)")
+    ax.set_ylim(0.0, 1.05)
+    ax.set_title(f"paired: the same starts, winds and nominal commands ({summary['paired']['all']['pairs']} pairs)")
+    ax.legend(fontsize="small")
+    ax.grid(alpha=0.3, axis="y")
     fig.savefig(path, dpi=100)
 
 

@@ -7,7 +7,8 @@ not a mirror image; only the numbers on the Y axis change sign.
 Lengths stay in ft; plotted angles are in degrees, speeds in kt, for people reading them.
 
 Entities: static `world/runway`, `world/touchdown_box`, `world/envelope_slice`; per run k
-(`metadata["run_index"]`, else its position in the campaign) under `runs/{k}/`:
+(`metadata["run_index"]`, else its position in the campaign; `k-without-controller` for a
+run flown again with the controller off, testbed.store.run_name) under `runs/{k}/`:
 `trajectory` (static line strips, orange where the safety controller intervened),
 `vehicle` (pose on the `sim_time` timeline: the wind axes from psi, gamma and bank),
 `vehicle/velocity` (an arrow along them: the air-relative velocity), `vehicle/body` (a
@@ -33,6 +34,7 @@ import rerun.blueprint as rrb
 
 from testbed.errors import InputError
 from testbed.record import decimated_rows, sim_time_ns
+from testbed.store import RUNS, run_name
 from testbed.units import DEG_PER_RAD, FPS_PER_KT
 
 TIMELINE = "sim_time"
@@ -147,10 +149,11 @@ class RerunCampaignLog:
 
     def add(self, record):
         """Log one run (a FlightRecord, finished or not, or a FlightData) under
-        runs/{run_index}/."""
+        runs/{run_index}/ (runs/{run_index}-without-controller/ for a run of that table)."""
         if self._closed:
             raise RuntimeError(f"{self.path}: RerunCampaignLog.add after close")
-        k = rr.escape_entity_path_part(str(record.metadata.get("run_index", len(self.runs))))
+        k = rr.escape_entity_path_part(run_name(record.metadata.get("run_index", len(self.runs)),
+                                                record.metadata.get("table", RUNS)))
         if k in self.runs:
             raise ValueError(f"run_index {k} is already in {self.path}")
         self.runs.append(k)

@@ -169,6 +169,7 @@ SCHEMA = {
     },
     "controller": {
         "enabled": Key("bool", True, (), "the least-restrictive safety controller on or off"),
+        "compare_without": Key("bool", False, (), "also fly every run with the controller off: the same start, wind and nominal commands (run K's draws depend on (seed, K) alone), a paired comparison stored beside the runs (the store's table runs_without_controller, logs under runs-without-controller/) and reported with them; needs enabled = true"),
         "source": Key("str", "decomposition", ("decomposition", "6d"), "which envelope the controller guards: the two-time-scale decomposition or the direct 6D value function"),
         "margin": _f(0.05, 0.0, 1.0, "take over when the state's envelope margin (dimensionless) falls below this"),
         "hysteresis": _f(0.02, 0.0, 1.0, "hand back only when the margin is above margin + hysteresis"),
@@ -474,6 +475,10 @@ def load(path):
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise InputError(f"{path}: [guidance] rate_hz = {v['guidance']['rate_hz']:g}: expected a divisor of "
                          f"[sim] rate_hz = {v['sim']['rate_hz']:g}")
+    if v["controller"]["compare_without"] and not v["controller"]["enabled"]:
+        raise InputError(f"{path}: [controller] compare_without = true: the comparison flies every run again with "
+                         "the controller off; expected enabled = true (with enabled = false the runs are already "
+                         "flown without it)")
     e = v["envelope"]
     if e["slow_speed_axis"] and e["formulation"] != "reach-avoid":
         raise InputError(f"{path}: [envelope] slow_speed_axis = true: the energy-aware slow problem is a "

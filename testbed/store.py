@@ -3,6 +3,10 @@
 Table `runs` holds one row per finished run (columns COLUMNS, primary key run_index, so a
 run can never be stored twice); every row is committed on its own, in WAL mode, so a
 crash or Ctrl-C loses no finished run and `--resume` flies only the missing indices.
+A scenario with [controller] compare_without also flies every run with the controller
+off: those rows go to table `runs_without_controller` (WITHOUT_CONTROLLER), the same
+columns, so that `runs` holds the scenario as written whether or not it is compared (a
+store of an earlier version has no such table, and reads as one with no such rows).
 Table `campaign` holds one row describing what made the runs: the scenario's text and
 its SHA-256, the seed, the run count, the code version and the start time (UTC), so a
 store is never resumed with a different scenario. Units are those of the row schema
@@ -32,6 +36,20 @@ COLUMNS = {
     "interventions": "INTEGER", "intervention_s": "REAL", "min_margin": "REAL",
     "sim_s": "REAL", "steps": "INTEGER", "wall_s": "REAL", "jsbsim_s": "REAL", "traceback": "TEXT",
 }
+# The tables of runs: the scenario as written, and its runs flown again with the controller
+# off ([controller] compare_without)
+RUNS, WITHOUT_CONTROLLER = "runs", "runs_without_controller"
+TABLES = (RUNS, WITHOUT_CONTROLLER)
+# Where a table's runs keep their MCAP logs, under the campaign folder
+LOG_FOLDERS = {RUNS: "runs", WITHOUT_CONTROLLER: "runs-without-controller"}
+
+
+def run_name(run_index, table=RUNS):
+    """A run's name in logs and messages: "K", or "K-without-controller" for the run
+    flown again with the controller off."""
+    return f"{run_index}" if table == RUNS else f"{run_index}-without-controller"
+
+
 # Columns that measure the machine, not the flight: they differ between identical runs.
 TIMING_COLUMNS = ("wall_s", "jsbsim_s")
 
@@ -60,7 +78,8 @@ class Store:
             raise ValueError(f"campaign record lacks {', '.join(sorted(missing))}")
         db = _connect(path)
         with db:
-            db.execute(f"CREATE TABLE runs ({', '.join(f'{c} {t}' for c, t in COLUMNS.items())})")
+            for table in TABLES:
+                db.execute(f"CREATE TABLE {table} ({', '.join(f'{c} {t}' for c, t in COLUMNS.items())})")
             db.execute(f"CREATE TABLE campaign (id INTEGER PRIMARY KEY CHECK (id = 1), "
                        f"{', '.join(f'{c} {t} NOT NULL' for c, t in _CAMPAIGN.items())})")
             db.execute(f"INSERT INTO campaign (id, {', '.join(_CAMPAIGN)}) VALUES (1, {', '.join('?' * len(_CAMPAIGN))})",
@@ -81,9 +100,10 @@ class Store:
             tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
             if not {"runs", "campaign"} <= tables:
                 raise InputError(f"{path}: not a results store (no runs and campaign tables)")
-            columns = [r[1] for r in db.execute("PRAGMA table_info(runs)")]
-            if columns != list(COLUMNS):
-                raise InputError(f"{path}: the runs table has columns {columns}, expected {list(COLUMNS)}")
+            for table in TABLES:
+                columns = [r[1] for r in db.execute(f"PRAGMA table_info({table})")]
+                if columns != list(COLUMNS) and (columns or table == RUNS):
+                    raise InputError(f"{path}: the {table} table has columns {columns}, expected {list(COLUMNS)}")
         except sqlite3.DatabaseError as exc:
             db.close()
             raise InputError(f"{path}: not a readable SQLite results store ({exc})") from None
@@ -92,14 +112,25 @@ class Store:
             raise
         return cls(path, db)
 
+    def _table(self, table):
+        """table, checked: one of TABLES."""
+        if table not in TABLES:
+            raise ValueError(f"no table {table!r} of runs (expected one of {', '.join(TABLES)})")
+        return table
+
+    def _has(self, table):
+        return self._db.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?",
+                                (self._table(table),)).fetchone() is not None
+
     def campaign(self):
         """The campaign row as a dict."""
         cur = self._db.execute(f"SELECT {', '.join(_CAMPAIGN)} FROM campaign WHERE id = 1")
         return dict(zip(_CAMPAIGN, cur.fetchone()))
 
-    def add(self, row):
-        """Insert one run's row and commit it. A run index already stored raises
-        ValueError (the store never holds a duplicate)."""
+    def add(self, row, table=RUNS):
+        """Insert one run's row into `table` (RUNS, or WITHOUT_CONTROLLER for the run flown
+        again with the controller off) and commit it. A run index already stored there
+        raises ValueError (the store never holds a duplicate)."""
         unknown = set(row) - set(COLUMNS)
         missing = set(COLUMNS) - set(row)
         if unknown or missing:
@@ -107,29 +138,33 @@ class Store:
                              f"missing columns {sorted(missing)}")
         try:
             with self._db:
-                self._db.execute(f"INSERT INTO runs ({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))})",
-                                 [_sql_value(row[c]) for c in COLUMNS])
+                self._db.execute(f"INSERT INTO {self._table(table)} ({', '.join(COLUMNS)}) "
+                                 f"VALUES ({', '.join('?' * len(COLUMNS))})", [_sql_value(row[c]) for c in COLUMNS])
         except sqlite3.IntegrityError:
-            raise ValueError(f"{self.path}: run {row['run_index']} is already stored") from None
+            raise ValueError(f"{self.path}: run {row['run_index']} is already stored in {table}") from None
 
-    def done(self):
-        """The set of run indices stored."""
-        return {r[0] for r in self._db.execute("SELECT run_index FROM runs")}
+    def done(self, table=RUNS):
+        """The set of run indices stored in `table`."""
+        if not self._has(table):
+            return set()
+        return {r[0] for r in self._db.execute(f"SELECT run_index FROM {table}")}
 
-    def rows(self):
-        """Every stored row (dicts keyed by COLUMNS), in run-index order."""
-        cur = self._db.execute(f"SELECT {', '.join(COLUMNS)} FROM runs ORDER BY run_index")
+    def rows(self, table=RUNS):
+        """Every row stored in `table` (dicts keyed by COLUMNS), in run-index order."""
+        if not self._has(table):
+            return []
+        cur = self._db.execute(f"SELECT {', '.join(COLUMNS)} FROM {table} ORDER BY run_index")
         return [dict(zip(COLUMNS, r)) for r in cur]
 
-    def export_csv(self, path):
-        """Write every row, in run-index order, to a CSV file with a header line; NULL
-        is an empty field. Returns the path."""
+    def export_csv(self, path, table=RUNS):
+        """Write every row of `table`, in run-index order, to a CSV file with a header
+        line; NULL is an empty field. Returns the path."""
         path = Path(path)
         tmp = path.with_name(path.name + ".part")
         with open(tmp, "w", newline="", encoding="utf-8") as f:
             w = csv.writer(f)
             w.writerow(COLUMNS)
-            for row in self.rows():
+            for row in self.rows(table):
                 w.writerow(["" if row[c] is None else row[c] for c in COLUMNS])
         tmp.replace(path)
         return path

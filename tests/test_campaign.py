@@ -12,6 +12,7 @@ envelope's verdicts)."""
 
 import contextlib
 import hashlib
+import json
 import os
 import signal
 import sqlite3
@@ -306,6 +307,79 @@ def test_stopped_part_way_then_resumed(setup, cache):
     assert again.flown == 0 and _flight_rows(out) == rows
 
 
+COMPARED_RUNS = 6
+START_COLUMNS = ("seed", "grp", "h0_ft", "x0_ft", "y0_ft", "v0_fps", "gamma0_rad", "psi0_rad", "margin0", "wind_mode")
+
+
+def _table_rows(out_dir, table):
+    with Store.open(out_dir / FILENAME) as store:
+        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in store.rows(table)]
+
+
+def test_a_campaign_compared_without_the_controller_flies_every_run_twice(setup, cache):
+    """[controller] compare_without: every run K is flown as written (controller on) and
+    again with the controller off, from the same start in the same wind; the rows go to
+    the store's two tables, the logs to runs/ and runs-without-controller/, the rerun
+    recording holds both, and the report pairs them. Stopped part way (between the two
+    flights of a run) and resumed on two workers, it holds exactly one row per run and
+    table, identical to the serial campaign's."""
+    from mcap.reader import make_reader
+    from rerun.chunk import RrdReader
+
+    from testbed.store import RUNS as TABLE
+    from testbed.store import WITHOUT_CONTROLLER
+    root = setup[1]
+    compared = root / "compared.toml"
+    compared.write_text(SCENARIO.replace("enabled = false", "enabled = true\ncompare_without = true")
+                        .replace(f"runs = {RUNS}", f"runs = {COMPARED_RUNS}"))
+    lines = []
+    serial = run_campaign(compared, root / "compared-serial", workers=1, progress=lines.append)
+    assert (serial.stored, serial.total, serial.interrupted) == (2 * COMPARED_RUNS, 2 * COMPARED_RUNS, False)
+    out = root / "compared-serial"
+    on, off = (_table_rows(out, t) for t in (TABLE, WITHOUT_CONTROLLER))
+    assert [r["run_index"] for r in on] == [r["run_index"] for r in off] == list(range(COMPARED_RUNS))
+    for a, b in zip(on, off):
+        assert {c: a[c] for c in START_COLUMNS} == {c: b[c] for c in START_COLUMNS}
+        assert (b["interventions"], b["intervention_s"]) == (0, 0.0)
+    assert sum(r["interventions"] for r in on) > 0  # the controller flew in some of them: two different flights
+    start = next(line for line in lines if line.startswith("campaign "))
+    assert f"{2 * COMPARED_RUNS} runs ({COMPARED_RUNS} each with the controller and without it)" in start
+    bar = [line for line in lines if line.startswith("[")]
+    assert len(bar) == 2 * COMPARED_RUNS and f"{sum(r['landed'] for r in off)} without the controller" in bar[-1]
+    assert sum("without the controller (" in line for line in bar) == COMPARED_RUNS  # the off flights named so
+    for folder in ("runs", "runs-without-controller"):
+        assert sorted(p.name for p in (out / folder).iterdir()) == sorted(f"run-{k}.mcap" for k in range(COMPARED_RUNS))
+    with open(out / "runs-without-controller" / "run-2.mcap", "rb") as f:
+        reader = make_reader(f)
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}["glideback"]
+        intervening = [json.loads(m.data)["intervening"] for _s, _c, m in reader.iter_messages(topics=["/command"])]
+    assert meta["controller"] == "false" and meta["table"] == WITHOUT_CONTROLLER and meta["run_index"] == "2"
+    assert intervening and not any(intervening)
+    names = {chunk.entity_path.split("/")[2] for chunk in RrdReader(out / "campaign.rrd").stream()
+             if chunk.entity_path.startswith("/runs/")}
+    assert names == {f"{k}{tail}" for k in range(COMPARED_RUNS) for tail in ("", "-without-controller")}
+    summary = json.loads((out / "summary.json").read_text())
+    paired, without = summary["paired"]["all"], summary["without_controller"]
+    landed_on, landed_off = [bool(r["landed"]) for r in on], [bool(r["landed"]) for r in off]
+    assert summary["landed"] == sum(landed_on) and without["landed"] == sum(landed_off)
+    assert without["runs"] == paired["pairs"] == COMPARED_RUNS
+    assert paired["landed_only_with_controller"] == sum(a and not b for a, b in zip(landed_on, landed_off))
+    assert paired["landed_only_without_controller"] == sum(b and not a for a, b in zip(landed_on, landed_off))
+    assert paired["both_landed"] + paired["neither_landed"] == sum(a == b for a, b in zip(landed_on, landed_off))
+    assert "## With and without the safety controller" in (out / "summary.md").read_text()
+    assert (out / "results-without-controller.csv").read_text().count("\n") == COMPARED_RUNS + 1
+    assert (out / "plots" / "with_and_without_controller.png").stat().st_size > 0
+
+    resumed = root / "compared-resumed"
+    first = run_campaign(compared, resumed, workers=1, max_runs=5, report=False, **QUIET)
+    assert first.stored == 5 and len(_table_rows(resumed, TABLE)) == 3 and len(_table_rows(resumed, WITHOUT_CONTROLLER)) == 2
+    second = run_campaign(compared, resumed, workers=2, resume=True, report=False, **QUIET)
+    assert (second.flown, second.stored, second.interrupted) == (2 * COMPARED_RUNS - 5, 2 * COMPARED_RUNS, False)
+    assert _table_rows(resumed, TABLE) == on and _table_rows(resumed, WITHOUT_CONTROLLER) == off
+    assert sorted(p.name for p in (resumed / "runs-without-controller").iterdir()) == sorted(
+        f"run-{k}.mcap" for k in range(COMPARED_RUNS))
+
+
 def _start_interrupting(path, out, workers, group=False):
     """A real `glideback campaign` subprocess, once it has stored 2 rows (its own session
     when `group`, so that a signal can go to all its processes)."""
@@ -455,7 +529,7 @@ def test_the_campaign_links_its_envelope_and_workers_trust_only_that_file(setup,
 def _fly_in_a_worker(scn, env_path, out, tracks, k):
     """What a pool worker does with run k (a spawned process's target)."""
     campaign._init_worker(scn, env_path, out, None, None, campaign._code_origins(), tracks)
-    campaign._worker_fly(k)
+    campaign._worker_fly((k, "runs"))
 
 
 def test_a_worker_stopped_by_sigterm_in_a_run_finalises_its_log(setup, cache, tmp_path):
@@ -747,7 +821,7 @@ def test_a_worker_whose_run_raised_is_not_left_flying(tmp_path, monkeypatch):
     monkeypatch.setattr(campaign, "_WORKER", dict(scn=scn, env=None, env_path=None, out_dir=tmp_path,
                                                   track=tmp_path / "track", test_kill=None, flying=False, stop=0))
     with pytest.raises(InputError):
-        campaign._worker_fly(3)
+        campaign._worker_fly((3, "runs"))
     assert campaign._WORKER["flying"] is False
 
 
@@ -764,22 +838,19 @@ def test_folders_that_cannot_take_the_campaign(setup, tmp_path):
     assert sorted(Path(tmp_path / "busy").iterdir()) == [tmp_path / "busy" / "notes.txt"]
 
 
-@pytest.mark.parametrize("name", ["quickstart", "quickstart-v-free", "paper", "careless-pilot", "careless-pilot-v-free", "careless-pilot-off", "gusty"])
+@pytest.mark.parametrize("name", ["quickstart", "quickstart-v-free", "paper", "careless-pilot", "careless-pilot-v-free", "gusty"])
 def test_shipped_scenarios_load(name):
     s = scenario.load(Path(__file__).resolve().parent.parent / "scenarios" / f"{name}.toml")
     assert s.name == name and s.raw["campaign"]["runs"] >= 24
 
 
-def test_the_careless_pilot_twins_differ_only_in_the_controller():
-    """careless-pilot.toml and careless-pilot-off.toml are a paired comparison: the same
-    envelope, starts, winds and pilot (run K the same flight in both), the controller on
-    in one and off in the other."""
-    folder = Path(__file__).resolve().parent.parent / "scenarios"
-    on, off = (scenario.load(folder / f"{n}.toml").raw for n in ("careless-pilot", "careless-pilot-off"))
-    assert on["controller"].pop("enabled") is True and off["controller"].pop("enabled") is False
-    for raw in (on, off):
-        del raw[""]["name"], raw[""]["description"]  # the top-level keys
-    assert on == off
+def test_the_careless_pilot_is_flown_with_and_without_the_controller():
+    """careless-pilot.toml is the issue's paired comparison in one file: the careless pilot
+    from starts inside the envelope, the controller on, and every run flown again with it
+    off."""
+    raw = scenario.load(Path(__file__).resolve().parent.parent / "scenarios" / "careless-pilot.toml").raw
+    assert raw["guidance"]["nominal"] == "pilot" and raw["initial"]["distribution"] == "inside"
+    assert raw["controller"]["enabled"] is True and raw["controller"]["compare_without"] is True
 
 
 def test_a_worker_stopped_inside_a_ctypes_callback_prints_no_traceback(capsys):

@@ -111,15 +111,15 @@ def test_pilot_inside_the_envelope_with_the_controller_lands(pilot_rows, wind):
 OFF_TIE = pytest.mark.xfail(strict=True, reason=(
     "measured on these 6 starts of the V-free envelope: under the worst-case wind the controller on lands 0 since "
     "the lead carries the attitude's motion through the inner loop (stop 23; 1 before), as many as off; at campaign "
-    "scale on the energy-aware envelope careless-pilot.toml lands 198 of 200 and careless-pilot-off.toml 0 (README)"))
+    "scale on the energy-aware envelope careless-pilot.toml lands 198 of 200 with the controller and 0 without it (README)"))
 
 
 @pytest.mark.parametrize("wind", ["sampled", pytest.param("worst-case", marks=OFF_TIE)])
 def test_controller_off_fails_more_often(pilot_rows, wind):
     """Measured on these 6 starts: the controller on lands 1 under sampled winds, off 0 (a
     tie at 0 before the lead flew the present command in its last 0.6 s, where its
-    prediction is below the runway); at campaign scale careless-pilot.toml against
-    careless-pilot-off.toml (README)."""
+    prediction is below the runway); at campaign scale careless-pilot.toml's runs with
+    the controller against their twins without it (README)."""
     on = sum(r["landed"] for r in pilot_rows[wind, True])
     off = sum(r["landed"] for r in pilot_rows[wind, False])
     assert off < on, (wind, on, off)

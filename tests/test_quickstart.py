@@ -4,7 +4,8 @@ flies them, by run_campaign, its store and summary.json read back; the variants 
 without logs): every run
 started inside the envelope with the margin lands within every constraint in sampled winds
 inside the bound, and under the envelope's worst-case wind. Its companions on the same
-envelope: the same starts with the controller off land less often (under either wind),
+envelope: the same starts with the controller off (the campaign's own paired flights,
+[controller] compare_without, and under the worst-case wind) land less often,
 and starts outside the envelope under the worst-case wind mostly fail. The envelope is computed here, in a fresh cache (about 2.5 min on two cores).
 """
 
@@ -17,7 +18,7 @@ from conftest import assert_every_inside_run_landed
 from testbed import envelope, scenario
 from testbed.campaign import run_campaign
 from testbed.flyrun import fly_run
-from testbed.store import FILENAME, Store
+from testbed.store import FILENAME, RUNS, WITHOUT_CONTROLLER, Store
 
 QUICKSTART = Path(__file__).resolve().parents[1] / "scenarios" / "quickstart.toml"
 
@@ -31,36 +32,36 @@ def _variant(root, name, text):
 
 @pytest.fixture(scope="module")
 def quickstart_rows(tmp_path_factory):
-    """Rows of quickstart.toml's runs as shipped (controller on), of the same starts with
-    the controller off, of outside starts under the worst-case wind, and of the inside
-    starts under the worst-case wind with the controller on and off, keyed "on", "off",
-    "outside", "worst-on", "worst-off"."""
+    """Rows of quickstart.toml's runs as shipped (controller on) and of their paired
+    flights with the controller off (the campaign's two tables), of outside starts under
+    the worst-case wind, and of the inside starts under the worst-case wind with the
+    controller on and off, keyed "on", "off", "outside", "worst-on", "worst-off"; and the
+    campaign's summary.json, "summary"."""
     root = tmp_path_factory.mktemp("quickstart")
     text = QUICKSTART.read_text()
     # the variants below rely on these
-    assert "\n[wind_sampling]" not in text and "enabled = true" in text and 'distribution = "inside"' in text
+    assert "\n[wind_sampling]" not in text and "compare_without = true" in text and 'distribution = "inside"' in text
     variants = {
         "on": _variant(root, "on", text),
-        "off": _variant(root, "off", text.replace("enabled = true", "enabled = false")),
         "outside": _variant(root, "outside", text.replace('distribution = "inside"', 'distribution = "outside"')
                             + '\n[wind_sampling]\nmode = "worst-case"\n'),
         # the same inside starts under the envelope's own worst-case wind (stop 33: 24 and 0 land)
-        "worst-on": _variant(root, "worst-on", text + '\n[wind_sampling]\nmode = "worst-case"\n'),
-        "worst-off": _variant(root, "worst-off", text.replace("enabled = true", "enabled = false")
-                              + '\n[wind_sampling]\nmode = "worst-case"\n'),
+        "worst": _variant(root, "worst", text + '\n[wind_sampling]\nmode = "worst-case"\n'),
     }
     env, env_file, loaded = envelope.compute_or_load(envelope.Problem.from_scenario(variants["on"]), root / "cache",
                                                      progress=lambda _m: None)
     assert not loaded
-    rows = {name: [fly_run(scn, k, None, env, env_file, log_mcap=False) for k in range(scn.raw["campaign"]["runs"])]
-            for name, scn in variants.items() if name != "on"}
+    rows = {name: [fly_run(variants[variant], k, None, env, env_file, log_mcap=False, table=table)
+                   for k in range(variants[variant].raw["campaign"]["runs"])]
+            for name, variant, table in (("outside", "outside", RUNS), ("worst-on", "worst", RUNS),
+                                         ("worst-off", "worst", WITHOUT_CONTROLLER))}
     # the shipped scenario as the main job flies it: `glideback campaign` (in this process,
     # logs and report on), its rows read back from the store, its summary kept
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("GLIDEBACK_CACHE", str(root / "cache"))
         run_campaign(variants["on"].source, root / "campaign", workers=1, progress=lambda _m: None)
     with Store.open(root / "campaign" / FILENAME) as store:
-        rows["on"] = store.rows()
+        rows["on"], rows["off"] = store.rows(), store.rows(WITHOUT_CONTROLLER)
     rows["summary"] = json.loads((root / "campaign" / "summary.json").read_text())
     rows["approach"] = _approach_flights(variants["on"], env)
     return rows
@@ -117,6 +118,11 @@ def test_the_same_starts_without_the_controller_land_less_often(quickstart_rows,
     assert [r["h0_ft"] for r in off] == [r["h0_ft"] for r in on]  # the same starts
     landed = {name: sum(r["outcome"] == "landed" for r in rows) for name, rows in (("on", on), ("off", off))}
     assert landed["off"] < landed["on"] / 2, landed
+    if wind == "sampled":  # the main job's own report of it: the paired counts and McNemar's test
+        paired = quickstart_rows["summary"]["paired"]["all"]
+        assert quickstart_rows["summary"]["without_controller"]["landed"] == landed["off"]
+        assert paired["pairs"] == 24 and paired["landed_only_without_controller"] <= landed["off"]
+        assert paired["mcnemar_exact_p"] < 0.01, paired
 
 
 def test_outside_starts_under_the_worst_case_wind_mostly_fail(quickstart_rows):

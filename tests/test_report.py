@@ -53,6 +53,7 @@ def test_wilson_interval_matches_the_textbook_values():
     assert report.wilson_interval(0, 10) == pytest.approx([0.0, 0.2775], abs=1e-4)
     assert report.wilson_interval(10, 10) == pytest.approx([0.7225, 1.0], abs=1e-4)
     assert report.wilson_interval(0, 0) == [0.0, 1.0]
+    assert all(report.wilson_interval(0, n)[0] == 0.0 and report.wilson_interval(n, n)[1] == 1.0 for n in range(1, 500))
     for k, n in [(1, 3), (17, 40), (399, 400)]:
         lo, hi = report.wilson_interval(k, n)
         assert lo < k / n < hi
@@ -156,3 +157,39 @@ def test_summary_of_an_unfinished_campaign(campaign_dir):
     with pytest.raises(ValueError, match="group 'box'"):
         report.summarize([{**ROWS[0], "grp": "box"}], {
             "name": "x", "seed": 3, "code_version": "t", "runs": 8, "scenario_text": SCENARIO, "scenario_path": "s.toml"})
+
+
+def test_mcnemar_exact_p_values():
+    """Two-sided exact McNemar: 10 discordant pairs all one way, p = 2 / 2^10; the test is
+    symmetric; no discordant pair, p = 1; 5 against 5, p = 1."""
+    from testbed.report import mcnemar_p
+    assert mcnemar_p(10, 0) == pytest.approx(2.0 / 1024.0, rel=1e-12)
+    assert mcnemar_p(0, 10) == mcnemar_p(10, 0)
+    assert mcnemar_p(0, 0) == 1.0 and mcnemar_p(5, 5) == pytest.approx(1.0)
+    # 7 against 2: 2 * P(X <= 2), X ~ B(9, 1/2) = 2 * (1 + 9 + 36) / 512
+    assert mcnemar_p(7, 2) == pytest.approx(2.0 * 46.0 / 512.0, rel=1e-12)
+
+
+def test_the_paired_comparison_is_counted_per_run_and_drawn(tmp_path):
+    """summarize with the rows flown without the controller: their own figures, and each
+    run against its twin (by run index), per group and over all; the plot is drawn where
+    an arm lands 0 of n and the other n of n (Wilson's bounds are then 0 and 1 exactly: the
+    formula's round-off, 1.4e-17 at 0 of 24, made a negative error bar)."""
+    campaign = dict(name="synthetic", seed=3, runs=24, code_version="x", scenario_path="s.toml",
+                    scenario_text=SCENARIO.replace("runs = 8", "runs = 24")
+                    + "[controller]\nenabled = true\ncompare_without = true\n")
+    on = [_row(k, "inside", 0.1, "landed" if k != 5 else "failure") for k in range(24)]
+    off = [_row(k, "inside", 0.1, "landed" if k in (5, 7) else "failure") for k in range(24)]
+    summary = report.summarize(on, campaign, off)
+    paired = summary["paired"]["all"]
+    assert summary["without_controller"]["landed"] == 2 and summary["landed"] == 23
+    assert (paired["pairs"], paired["both_landed"], paired["landed_only_with_controller"],
+            paired["landed_only_without_controller"], paired["neither_landed"]) == (24, 1, 22, 1, 0)
+    assert paired["mcnemar_exact_p"] == pytest.approx(report.mcnemar_p(22, 1))
+    assert summary["paired"]["groups"]["inside"] == paired and summary["paired"]["groups"]["outside"]["pairs"] == 0
+    assert "| all | 24 | 23 of 24 |" in report.markdown(summary)
+    every = report.summarize([_row(k, "inside", 0.1, "landed") for k in range(24)], campaign,
+                             [_row(k, "inside", 0.1, "failure") for k in range(24)])
+    assert every["without_controller"]["ci95"][0] == 0.0 and every["ci95"][1] == 1.0
+    report.plot_with_and_without(tmp_path / "both.png", every)
+    assert (tmp_path / "both.png").stat().st_size > 0

@@ -111,6 +111,9 @@ def test_units_are_converted_once(tmp_path):
      r"\[envelope\] heading_margin_deg = 2.5: .*expected 0 with formulation 'paper'"),
     ("[envelope]\nheading_margin_deg = 10.0\n",
      r"\[envelope\] heading_margin_deg = 10: expected less than \[touchdown\] max_heading_deg = 10"),
+    ("[controller]\nenabled = false\ncompare_without = true\n",
+     r"s\.toml: \[controller\] compare_without = true: .*expected enabled = true"),
+    ("[controller]\ncompare_without = 1\n", r"\[controller\] compare_without: expected true or false"),
     ("[envelope]\nlong_margin_ft = 200.0\n",
      r"\[envelope\] long_margin_ft = 200: expected less than the touchdown box's length, 2 x \[touchdown\] "
      r"half_length_ft = 200 ft"),

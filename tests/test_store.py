@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from testbed.errors import InputError
-from testbed.store import COLUMNS, Store
+from testbed.store import COLUMNS, RUNS, WITHOUT_CONTROLLER, Store, run_name
 
 CAMPAIGN = dict(name="t", scenario_path="/x/t.toml", scenario_text='name = "t"\n', scenario_sha256="ab" * 32,
                 seed=7, runs=5, code_version="0.1.0+abc", envelope_key="k" * 64, started_utc="2025-01-01T00:00:00+00:00")
@@ -85,3 +85,38 @@ def test_csv_export(tmp_path):
     assert list(lines[0]) == list(COLUMNS)
     assert [r["run_index"] for r in lines] == ["1", "3"]
     assert lines[0]["td_x_ft"] == "-12.5" and lines[1]["td_x_ft"] == ""
+
+
+def test_the_runs_without_the_controller_have_a_table_of_their_own(tmp_path):
+    """[controller] compare_without: run K flown again with the controller off goes to
+    table runs_without_controller, its run index unique there too, beside (not instead
+    of) run K of table runs; each table reads back and exports alone."""
+    path = tmp_path / "r.sqlite"
+    with Store.create(path, CAMPAIGN) as store:
+        store.add(row(1))
+        store.add(row(1, landed=0, outcome="failure"), WITHOUT_CONTROLLER)
+        store.add(row(3, landed=0), WITHOUT_CONTROLLER)
+        with pytest.raises(ValueError, match="run 1 is already stored in runs_without_controller"):
+            store.add(row(1), WITHOUT_CONTROLLER)
+        with pytest.raises(ValueError, match="no table 'elsewhere'"):
+            store.add(row(2), "elsewhere")
+    with Store.open(path) as store:
+        assert store.done() == store.done(RUNS) == {1} and store.done(WITHOUT_CONTROLLER) == {1, 3}
+        assert store.rows(WITHOUT_CONTROLLER) == [row(1, landed=0, outcome="failure"), row(3, landed=0)]
+        lines = store.export_csv(tmp_path / "off.csv", WITHOUT_CONTROLLER).read_text().splitlines()
+    assert len(lines) == 3 and lines[1].startswith("1,")
+    assert (run_name(4), run_name(4, WITHOUT_CONTROLLER)) == ("4", "4-without-controller")
+
+
+def test_a_store_without_the_second_table_reads_as_one_with_no_such_rows(tmp_path):
+    """A store of an earlier version (no runs_without_controller table) still opens, for
+    `glideback report` and --resume: the table reads empty."""
+    path = tmp_path / "old.sqlite"
+    with Store.create(path, CAMPAIGN) as store:
+        store.add(row(0))
+    db = sqlite3.connect(path)
+    db.execute("DROP TABLE runs_without_controller")
+    db.commit()
+    db.close()
+    with Store.open(path) as store:
+        assert store.done() == {0} and store.done(WITHOUT_CONTROLLER) == set() and store.rows(WITHOUT_CONTROLLER) == []
