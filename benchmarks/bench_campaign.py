@@ -1,5 +1,7 @@
 """Campaign throughput: runs per second of the quickstart scenario with 1 and 2 workers
-(scaling efficiency), and the share of the workers' wall time spent inside JSBSim's own
+(scaling efficiency; every flight counts as a run: with [controller] compare_without, as
+quickstart.toml has since stop 34, a run K and its flight without the controller are
+two), and the share of the workers' wall time spent inside JSBSim's own
 stepping (the sum of the rows' jsbsim_s over workers x campaign wall time, and over the
 sum of the rows' wall_s).
 
@@ -39,7 +41,7 @@ from pathlib import Path
 from testbed import envelope, scenario
 from testbed.campaign import run_campaign
 from testbed.envelope import cache_dir
-from testbed.store import FILENAME, Store
+from testbed.store import FILENAME, TABLES, Store
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET_SPEEDUP, TARGET_JSBSIM = 1.8, 0.60
@@ -103,8 +105,8 @@ def _fly(path, out, workers):
 
     run_campaign(path, out, workers=workers, report=False, progress=progress)
     elapsed, client_cpu = time.perf_counter() - marks["flying"], time.process_time() - marks["cpu"]
-    with Store.open(Path(out) / FILENAME) as store:
-        rows = store.rows()
+    with Store.open(Path(out) / FILENAME) as store:  # every flight: with [controller] compare_without, both tables
+        rows = [row for table in TABLES for row in store.rows(table)]
     jsbsim, wall = sum(r["jsbsim_s"] for r in rows), sum(r["wall_s"] for r in rows)
     print(json.dumps({"runs_per_s": len(rows) / elapsed, "elapsed_s": elapsed,
                       "first_row_s": marks["first_row"] - marks["flying"],

@@ -4,7 +4,9 @@ descriptors (issue 7: memory flat, no descriptor growth over 2,000 runs).
     python benchmarks/bench_load.py [--runs N] [--workers W] [--every K] [--scenario FILE] [--keep DIR]
 
 Flies N runs (default 2000) of the scenario (default quickstart, its [campaign] runs
-replaced) with W workers (default 2) into a fresh folder. Each time K more rows are
+replaced; with [controller] compare_without, as quickstart.toml has since stop 34, each
+run twice, with the controller and without it: 2N flights) with W workers (default 2)
+into a fresh folder. Each time K more rows are
 stored (default 100), and after the last, it reads from /proc, for the client (this
 process) and for each worker (the client's children started by multiprocessing's spawn,
 not its resource tracker): peak RSS (VmHWM), RSS (VmRSS), both in MB, and the open file
@@ -29,7 +31,7 @@ from bench_campaign import scenario_copy
 from testbed import envelope, scenario
 from testbed.campaign import run_campaign
 from testbed.envelope import cache_dir
-from testbed.store import FILENAME, Store
+from testbed.store import FILENAME, LOG_FOLDERS, TABLES, Store
 
 ROOT = Path(__file__).resolve().parent.parent
 _STORED = re.compile(r"\] (\d+)/\d+ runs")
@@ -109,8 +111,8 @@ def main():
         watch = _Watch(args.every, args.runs)
         run = run_campaign(path, folder / "campaign", workers=args.workers, report=False, progress=watch)
         elapsed = time.perf_counter() - watch.t0
-        with Store.open(folder / "campaign" / FILENAME) as store:
-            rows = store.rows()
+        with Store.open(folder / "campaign" / FILENAME) as store:  # every flight, in both tables
+            rows = [row for table in TABLES for row in store.rows(table)]
         first, last = watch.samples[0], watch.samples[-1]
         result.update(
             stored=run.stored, rows=len(rows), errors=sum(r["outcome"] == "error" for r in rows),
@@ -118,7 +120,8 @@ def main():
             first_sample=first, last_sample=last, samples=watch.samples,
             worker_pids_seen=len(watch.pids), workers_replaced=len(watch.pids - watch.first_pids),
             rrd_mb=round(sum(p.stat().st_size for p in (folder / "campaign").glob("*.rrd")) / 1e6, 1),
-            mcap_mb=round(sum(p.stat().st_size for p in (folder / "campaign" / "runs").iterdir()) / 1e6, 1),
+            mcap_mb=round(sum(p.stat().st_size for logs in LOG_FOLDERS.values() if (folder / "campaign" / logs).is_dir()
+                              for p in (folder / "campaign" / logs).iterdir()) / 1e6, 1),
             load_average_1min_after=os.getloadavg()[0])
     finally:
         if not args.keep:

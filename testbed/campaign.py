@@ -39,7 +39,7 @@ once. Storing a finished run (its row and its rerun entry) is never cut in half 
 either. `--resume` then flies only the missing indices into the same store, and refuses
 a store made from another scenario or another envelope.
 
-The rerun recording is written in files of 500 runs, `campaign.rrd`, `campaign-2.rrd`,
+The rerun recording is written in files of 500 flights, `campaign.rrd`, `campaign-2.rrd`,
 ..., and a resumed campaign continues it in the next one (open them together: `rerun
 OUT/*.rrd`).
 
@@ -79,7 +79,7 @@ from typing import NamedTuple
 
 from testbed import scenario as scenario_mod
 from testbed.errors import InputError
-from testbed.store import FILENAME, RUNS, WITHOUT_CONTROLLER, Store, run_name
+from testbed.store import FILENAME, RUNS, TABLES, WITHOUT_CONTROLLER, Store, run_name
 from testbed.units import FPS_PER_KT
 
 ENVELOPE_FILE = "envelope.npz"
@@ -153,7 +153,8 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     workers: local processes (default os.cpu_count(); 1 flies in this process);
     scheduler: a Dask scheduler address (then `workers` is ignored); resume: continue the
     campaign already in out_dir; progress: a callable taking one line of text (default:
-    print to stderr); max_runs: fly at most this many of the missing runs, then stop;
+    print to stderr); max_runs: fly at most this many of the missing flights (with
+    [controller] compare_without a run K is two: max_runs may stop between them), then stop;
     report: write summary.json, summary.md and the plots when every run is stored.
     Raises InputError (before writing anything) for a bad scenario or output folder."""
     progress = progress or _stderr
@@ -162,7 +163,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     scenario_mod.check_initial_box(scn)  # before the envelope, which may take minutes
     text, sha = scn.text, scn.sha256  # the text load parsed, not a second read of a file that may change
     out_dir = Path(out_dir) if out_dir is not None else Path("runs") / scn.name
-    previous = _check_out_dir(out_dir, scenario_path, sha, resume)
+    previous = _check_out_dir(out_dir, scenario_path, sha, resume, len(tables_of(scn)))
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: expected at least 1")
     security = dask_security(scheduler, scn) if scheduler is not None else None
@@ -283,9 +284,10 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
                           stop_signal, lost)
 
 
-def _check_out_dir(out_dir, scenario_path, sha, resume):
+def _check_out_dir(out_dir, scenario_path, sha, resume, per_run):
     """The campaign row of the resumable store in out_dir, or None for a fresh start;
-    InputError for a folder that cannot take this campaign."""
+    InputError for a folder that cannot take this campaign (per_run: flights per run,
+    2 with [controller] compare_without)."""
     if not out_dir.exists():
         return None
     if not out_dir.is_dir():
@@ -296,13 +298,14 @@ def _check_out_dir(out_dir, scenario_path, sha, resume):
         raise InputError(f"{out_dir}: the folder is not empty and holds no campaign ({FILENAME}); "
                          "choose another --out")
     with Store.open(out_dir / FILENAME) as store:
-        previous, stored = store.campaign(), len(store.done())
+        previous, stored = store.campaign(), sum(len(store.done(table)) for table in TABLES)
     if previous["scenario_sha256"] != sha:
         raise InputError(f"{out_dir}: holds a campaign of another scenario ({previous['scenario_path']}, "
                          f"sha256 {previous['scenario_sha256'][:12]}), not of {scenario_path} "
                          f"(sha256 {sha[:12]}); choose another --out")
     if not resume:
-        raise InputError(f"{out_dir}: already holds this campaign ({stored} of {previous['runs']} runs stored); "
+        raise InputError(f"{out_dir}: already holds this campaign ({stored} of {previous['runs'] * per_run} "
+                         f"flights stored); "
                          "add --resume to fly the missing runs, `glideback report` to rebuild the report, "
                          "or choose another --out")
     return previous
@@ -738,16 +741,17 @@ def _lost_row(scn, env, k, story):
 
 def _test_kill_armed(task, out_dir, spec):
     """Test hook, inert unless `spec` ($GLIDEBACK_TEST_KILL_RUN in the campaign's or the
-    Dask worker's environment) is set: "K" kills (SIGKILL) the worker flying run K (of
-    table RUNS) on its first attempt, "K:always" on every attempt; each kill appends the
-    worker's pid to OUT/.test-kills-K (so a retry knows it is one). -> True when this
-    attempt dies: 10 ms into the flight, or at its end."""
+    Dask worker's environment) is set: "K" kills (SIGKILL) the worker flying run K on its
+    first attempt, "K:always" on every attempt, "K:without" the one flying run K without
+    the controller ([controller] compare_without), on its first attempt; each kill appends
+    the worker's pid to OUT/.test-kills-K (.test-kills-K-without-controller), so a retry
+    knows it is one. -> True when this attempt dies: 10 ms into the flight, or at its end."""
     if not spec:
         return False
     run, _, mode = spec.partition(":")
-    k = task.run_index
-    marker = Path(out_dir, f".test-kills-{k}")
-    if task.table != RUNS or int(run) != k or (mode != "always" and marker.exists()):
+    table = WITHOUT_CONTROLLER if mode == "without" else RUNS
+    marker = Path(out_dir, f".test-kills-{run_name(task.run_index, table)}")
+    if task.table != table or int(run) != task.run_index or (mode != "always" and marker.exists()):
         return False
     with marker.open("a") as f:
         f.write(f"{os.getpid()}\n")

@@ -105,11 +105,15 @@ def mcnemar_p(only_with, only_without):
 
 def _paired(rows, twins):
     """The paired counts of rows (with the controller) against their twins (dicts by run
-    index), over the run indices both hold."""
-    pairs = [(bool(r["landed"]), bool(twins[r["run_index"]]["landed"])) for r in rows if r["run_index"] in twins]
+    index), over the run indices both hold, leaving out the pairs where either flight is
+    an "error" row (the simulation or its worker failed: no verdict on the flight), which
+    are counted apart."""
+    both = [(r, twins[r["run_index"]]) for r in rows if r["run_index"] in twins]
+    pairs = [(bool(a["landed"]), bool(b["landed"])) for a, b in both if "error" not in (a["outcome"], b["outcome"])]
     only_with = sum(1 for a, b in pairs if a and not b)
     only_without = sum(1 for a, b in pairs if b and not a)
-    return {"pairs": len(pairs), "both_landed": sum(1 for a, b in pairs if a and b),
+    return {"pairs": len(pairs), "error_pairs_left_out": len(both) - len(pairs),
+            "both_landed": sum(1 for a, b in pairs if a and b),
             "landed_only_with_controller": only_with, "landed_only_without_controller": only_without,
             "neither_landed": sum(1 for a, b in pairs if not (a or b)),
             "mcnemar_exact_p": mcnemar_p(only_with, only_without)}
@@ -139,7 +143,8 @@ def summarize(rows, campaign, without=None):
         compared["without_controller"], compared["paired"] = compare_without_controller(rows, without)
     return {
         "scenario": campaign["name"], "seed": campaign["seed"], "code_version": campaign["code_version"],
-        "planned_runs": campaign["runs"], "runs": len(rows), "complete": len(rows) == campaign["runs"],
+        "planned_runs": campaign["runs"], "runs": len(rows),
+        "complete": len(rows) == campaign["runs"] and (without is None or len(without) == campaign["runs"]),
         "landed": overall["landed"], "success_rate": overall["success_rate"], "ci95": overall["ci95"],
         "guidance": raw["guidance"]["nominal"], "controller": raw["controller"]["enabled"],
         "initial_distribution": initial["distribution"], "wind_mode": raw["wind_sampling"]["mode"],
@@ -165,7 +170,10 @@ def markdown(summary):
     """summary.md: the human-readable tables."""
     s, lim = summary, summary["limits"]
     lines = [f"# Campaign `{s['scenario']}`", "",
-             f"{s['runs']} of {s['planned_runs']} runs{'' if s['complete'] else ' (incomplete: resume to fly the rest)'}, "
+             f"{s['runs']} of {s['planned_runs']} runs"
+             + (f" (and {s['without_controller']['runs']} of {s['planned_runs']} without the controller)"
+                if "without_controller" in s else "")
+             + f"{'' if s['complete'] else ' (incomplete: resume to fly the rest)'}, "
              f"seed {s['seed']}, guidance `{s['guidance']}`, safety controller {'on' if s['controller'] else 'off'}, "
              f"initial states `{s['initial_distribution']}`, winds `{s['wind_mode']}`, code {s['code_version']}.", ""]
     warnings = s.get("envelope_warnings")
@@ -197,13 +205,13 @@ def markdown(summary):
         mean_t = "-" if iv["mean_time_s"] is None else f"{iv['mean_time_s']:.1f} s"
         low = "-" if g["min_margin"] is None else f"{g['min_margin']:.3f}"
         lines.append(f"| {name} | {iv['runs_with_intervention']} | {mean_n} | {mean_t} | {low} |")
-    reasons = s["all"]["reasons"]
-    lines += ["", "Failure, violation and error reasons (all runs):", ""]
-    lines += [f"- {reason}: {n}" for reason, n in reasons.items()] or ["- none"]
+    lines += ["", "Failure, violation and error reasons (all runs; each with its figures in summary.json):", ""]
+    lines += [f"- {reason}: {n}" for reason, n in reason_kinds(s["all"]["reasons"]).items()] or ["- none"]
     if "paired" in s:
         lines += _markdown_compared(s)
     plots = list(PLOTS) + (["with_and_without_controller"] if "paired" in s else [])
-    lines += ["", f"Wall time {s['wall_s']:.1f} s over all runs, of which {s['jsbsim_s']:.1f} s inside JSBSim's stepping.",
+    flights = "all flights, with the controller and without it" if "paired" in s else "all runs"
+    lines += ["", f"Wall time {s['wall_s']:.1f} s over {flights}, of which {s['jsbsim_s']:.1f} s inside JSBSim's stepping.",
               "", "Plots: " + ", ".join(f"[{p}](plots/{p}.png)" for p in plots), ""]
     return "\n".join(lines)
 
@@ -225,17 +233,28 @@ def _markdown_compared(s):
                      f"{p['landed_only_with_controller']} | {p['landed_only_without_controller']} | "
                      f"{p['mcnemar_exact_p']:.3g} |")
     everything = w["all"]
-    kinds = Counter()
-    for reason, n in everything["reasons"].items():
-        if "=" in reason or ":" in reason:  # a failure's: its kind without the figure
-            kinds[reason.split(" = ")[0]] += n
     lines += ["", "Without the controller (all runs):", "",
               "- by outcome: " + ", ".join(f"{o.replace('_', ' ')} {n}" for o, n in everything["outcomes"].items()),
               f"- of its {everything['touchdowns']} touchdowns, the share missing each limit: "
               + ", ".join(f"{c} {_pct(everything['violation_rates'][c])}" for c in CONSTRAINTS),
-              "- its failures by kind: " + (", ".join(f"{k} {n}" for k, n in kinds.most_common()) or "none")
-              + " (every reason in summary.json, under without_controller)"]
+              "- its failure, violation and error reasons by kind: "
+              + (", ".join(f"{k} {n}" for k, n in reason_kinds(everything["reasons"]).items()) or "none")
+              + " (each with its figures in summary.json, under without_controller)"]
+    left_out = paired["all"]["error_pairs_left_out"]
+    if left_out:
+        lines += [f"- {left_out} pairs with an error row (either flight) are left out of the paired counts"]
     return lines
+
+
+def reason_kinds(reasons):
+    """Reasons ({text: runs}) counted by kind, most first: a failure's text without its
+    figure ("stall: V = 149.9 kt below 150 kt" is "stall: V", "left the flight domain:
+    |y| = 6002 ft above 6000 ft" is "left the flight domain: |y|"); a touchdown's missed
+    limits ("sink rate, x") and the rest as they are."""
+    kinds = Counter()
+    for reason, n in reasons.items():
+        kinds[reason.split(" = ")[0]] += n
+    return dict(kinds.most_common())
 
 
 def _ci(interval):
@@ -469,7 +488,8 @@ def plot_with_and_without(path, summary):
         high = [st["ci95"][1] - st["success_rate"] for st in stats if st["runs"]]
         ax.bar(at, rate, width=0.32, color=colour, alpha=0.7, label=label)
         ax.errorbar(at, rate, yerr=[low, high], fmt="none", ecolor="black", capsize=3)
-    ax.set_xticks(range(len(names)), [f"{n}\n({(summary['all'] if n == 'all' else summary['groups'][n])['runs']} runs)"
+    paired = summary["paired"]
+    ax.set_xticks(range(len(names)), [f"{n}\n({(paired['all'] if n == 'all' else paired['groups'][n])['pairs']} pairs)"
                                       for n in names])
     ax.set_ylabel("landed within every constraint (95 % Wilson interval)")
     ax.set_ylim(0.0, 1.05)

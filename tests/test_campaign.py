@@ -308,7 +308,6 @@ def test_stopped_part_way_then_resumed(setup, cache):
 
 
 COMPARED_RUNS = 6
-START_COLUMNS = ("seed", "grp", "h0_ft", "x0_ft", "y0_ft", "v0_fps", "gamma0_rad", "psi0_rad", "margin0", "wind_mode")
 
 
 def _table_rows(out_dir, table):
@@ -316,7 +315,25 @@ def _table_rows(out_dir, table):
         return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in store.rows(table)]
 
 
-def test_a_campaign_compared_without_the_controller_flies_every_run_twice(setup, cache):
+@pytest.fixture(scope="module")
+def compared(setup):
+    """The machinery scenario with the controller on and [controller] compare_without, 6
+    runs: its file, and its serial campaign's folder, rows of both tables and progress."""
+    from testbed.store import RUNS as TABLE
+    from testbed.store import WITHOUT_CONTROLLER
+    root = setup[1]
+    path = root / "compared.toml"
+    path.write_text(SCENARIO.replace("enabled = false", "enabled = true\ncompare_without = true")
+                    .replace(f"runs = {RUNS}", f"runs = {COMPARED_RUNS}"))
+    lines = []
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("GLIDEBACK_CACHE", str(root / "cache"))
+        result = run_campaign(path, root / "compared-serial", workers=1, progress=lines.append)
+    out = root / "compared-serial"
+    return path, out, _table_rows(out, TABLE), _table_rows(out, WITHOUT_CONTROLLER), result, lines
+
+
+def test_a_campaign_compared_without_the_controller_flies_every_run_twice(compared, cache):
     """[controller] compare_without: every run K is flown as written (controller on) and
     again with the controller off, from the same start in the same wind; the rows go to
     the store's two tables, the logs to runs/ and runs-without-controller/, the rerun
@@ -328,15 +345,8 @@ def test_a_campaign_compared_without_the_controller_flies_every_run_twice(setup,
 
     from testbed.store import RUNS as TABLE
     from testbed.store import WITHOUT_CONTROLLER
-    root = setup[1]
-    compared = root / "compared.toml"
-    compared.write_text(SCENARIO.replace("enabled = false", "enabled = true\ncompare_without = true")
-                        .replace(f"runs = {RUNS}", f"runs = {COMPARED_RUNS}"))
-    lines = []
-    serial = run_campaign(compared, root / "compared-serial", workers=1, progress=lines.append)
+    path, out, on, off, serial, lines = compared
     assert (serial.stored, serial.total, serial.interrupted) == (2 * COMPARED_RUNS, 2 * COMPARED_RUNS, False)
-    out = root / "compared-serial"
-    on, off = (_table_rows(out, t) for t in (TABLE, WITHOUT_CONTROLLER))
     assert [r["run_index"] for r in on] == [r["run_index"] for r in off] == list(range(COMPARED_RUNS))
     for a, b in zip(on, off):
         assert {c: a[c] for c in START_COLUMNS} == {c: b[c] for c in START_COLUMNS}
@@ -361,8 +371,8 @@ def test_a_campaign_compared_without_the_controller_flies_every_run_twice(setup,
     summary = json.loads((out / "summary.json").read_text())
     paired, without = summary["paired"]["all"], summary["without_controller"]
     landed_on, landed_off = [bool(r["landed"]) for r in on], [bool(r["landed"]) for r in off]
-    assert summary["landed"] == sum(landed_on) and without["landed"] == sum(landed_off)
-    assert without["runs"] == paired["pairs"] == COMPARED_RUNS
+    assert summary["complete"] and summary["landed"] == sum(landed_on) and without["landed"] == sum(landed_off)
+    assert without["runs"] == paired["pairs"] == COMPARED_RUNS and paired["error_pairs_left_out"] == 0
     assert paired["landed_only_with_controller"] == sum(a and not b for a, b in zip(landed_on, landed_off))
     assert paired["landed_only_without_controller"] == sum(b and not a for a, b in zip(landed_on, landed_off))
     assert paired["both_landed"] + paired["neither_landed"] == sum(a == b for a, b in zip(landed_on, landed_off))
@@ -370,14 +380,37 @@ def test_a_campaign_compared_without_the_controller_flies_every_run_twice(setup,
     assert (out / "results-without-controller.csv").read_text().count("\n") == COMPARED_RUNS + 1
     assert (out / "plots" / "with_and_without_controller.png").stat().st_size > 0
 
-    resumed = root / "compared-resumed"
-    first = run_campaign(compared, resumed, workers=1, max_runs=5, report=False, **QUIET)
+    resumed = out.parent / "compared-resumed"
+    first = run_campaign(path, resumed, workers=1, max_runs=5, **QUIET)
     assert first.stored == 5 and len(_table_rows(resumed, TABLE)) == 3 and len(_table_rows(resumed, WITHOUT_CONTROLLER)) == 2
-    second = run_campaign(compared, resumed, workers=2, resume=True, report=False, **QUIET)
+    from testbed.report import write_report
+    partial = write_report(resumed, **QUIET)  # `glideback report` on the stopped campaign: incomplete
+    assert not partial["complete"] and "(and 2 of 6 without the controller) (incomplete" in (
+        resumed / "summary.md").read_text()
+    with pytest.raises(InputError, match=r"already holds this campaign \(5 of 12 flights stored\)"):
+        run_campaign(path, resumed, workers=1, **QUIET)
+    second = run_campaign(path, resumed, workers=2, resume=True, report=False, **QUIET)
     assert (second.flown, second.stored, second.interrupted) == (2 * COMPARED_RUNS - 5, 2 * COMPARED_RUNS, False)
     assert _table_rows(resumed, TABLE) == on and _table_rows(resumed, WITHOUT_CONTROLLER) == off
     assert sorted(p.name for p in (resumed / "runs-without-controller").iterdir()) == sorted(
         f"run-{k}.mcap" for k in range(COMPARED_RUNS))
+
+
+def test_a_worker_killed_flying_without_the_controller_costs_that_flight_one_attempt(compared, cache, monkeypatch):
+    """SIGKILL to the worker flying run 2 without the controller: that flight (not run 2
+    with it) is blamed, flown again, and stored in its table as the serial campaign flew it."""
+    from testbed.store import RUNS as TABLE
+    from testbed.store import WITHOUT_CONTROLLER
+    path, serial, on, off = compared[:4]
+    out = serial.parent / "compared-killed"
+    monkeypatch.setenv(TEST_KILL_ENV, "2:without")
+    lines = []
+    result = run_campaign(path, out, workers=2, report=False, progress=lines.append)
+    assert (result.stored, result.interrupted) == (2 * COMPARED_RUNS, False)
+    assert len((out / ".test-kills-2-without-controller").read_text().split()) == 1 and not _kills(out, 2)
+    died = [line for line in lines if "worker process died" in line]
+    assert died and died[0].startswith("a worker process died (run 2 without the controller: pid "), died
+    assert _table_rows(out, TABLE) == on and _table_rows(out, WITHOUT_CONTROLLER) == off
 
 
 def _start_interrupting(path, out, workers, group=False):

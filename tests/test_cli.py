@@ -53,4 +53,4 @@ def test_fly_and_envelope_write_beside_the_campaigns_default_folder(tmp_path, mo
     for folder in (flyrun.default_out("quickstart", 0), envelope_cli.default_out("quickstart")):
         folder.mkdir(parents=True)
         (folder / "written.txt").write_text("x")
-    assert campaign._check_out_dir(Path("runs") / "quickstart", "quickstart.toml", "0" * 64, False) is None
+    assert campaign._check_out_dir(Path("runs") / "quickstart", "quickstart.toml", "0" * 64, False, 1) is None

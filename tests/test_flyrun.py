@@ -132,6 +132,22 @@ def test_controller_on_and_off_fly_the_same_starts(pilot_rows):
             assert [r[column] for r in pilot_rows[wind, True]] == [r[column] for r in pilot_rows[wind, False]]
 
 
+@pytest.mark.parametrize("wind", ["sampled", "worst-case"])
+def test_a_run_flown_without_the_controller_is_the_scenario_with_it_off(make, pilot_rows, wind):
+    """fly_run(..., table=WITHOUT_CONTROLLER) of the controller-on scenario ([controller]
+    compare_without's second flight) gives the rows of the same scenario with enabled =
+    false, the worst-case wind included (chosen by a controller that does not fly)."""
+    from testbed.store import TIMING_COLUMNS, WITHOUT_CONTROLLER
+    scn, env, path = make(f"pilot-{wind}-True", guidance={"nominal": "pilot"}, controller={"enabled": True},
+                          wind_sampling={"mode": wind, "clip_to_bound": True}, initial={"margin": 0.01})
+    twins = [fly_run(scn, k, None, env, path, log_mcap=False, table=WITHOUT_CONTROLLER) for k in PILOT_RUNS]
+
+    def flight(rows):
+        return [{c: v for c, v in r.items() if c not in TIMING_COLUMNS} for r in rows]
+    assert flight(twins) == flight(pilot_rows[wind, False])
+    assert flight(twins) != flight(pilot_rows[wind, True])  # and not the flights with it on
+
+
 def test_outside_starts_under_the_worst_case_wind_mostly_fail(make):
     """From starts clearly outside (margin <= -0.05), under the worst-case wind, with the
     approach guidance and the controller on, at most a third land (measured: 2 of 6)."""
@@ -149,6 +165,29 @@ def _read_mcap(path):
                     for _schema, channel, message in reader.iter_messages(log_time_order=False)]
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
     return summary, messages, metadata
+
+
+def test_fly_command_flies_a_run_without_the_controller(make, tmp_path, monkeypatch, capsys):
+    """`glideback fly --without-controller`: run K with the controller off, into
+    runs/<name>-fly/run-K-without-controller by default, its log saying so; refused (exit
+    2, naming the flag and the key) where the scenario's controller is off already."""
+    on, env, env_path = make("twin", guidance={"nominal": "approach"}, controller={"enabled": True},
+                             wind_sampling={"mode": "mean"}, initial=FINAL)
+    off = make("twin-off", guidance={"nominal": "approach"}, controller={"enabled": False},
+               wind_sampling={"mode": "mean"}, initial=FINAL)[0]
+    monkeypatch.setenv("GLIDEBACK_CACHE", str(env_path.parent))
+    monkeypatch.chdir(tmp_path)
+    code = main(["fly", str(on.source), "--run", "1", "--without-controller"])
+    printed = capsys.readouterr().out
+    out = tmp_path / "runs" / "twin-fly" / "run-1-without-controller"
+    assert sorted(p.name for p in out.iterdir()) == ["run.mcap", "run.rrd"] and "controller off" in printed
+    _summary, _messages, metadata = _read_mcap(out / "run.mcap")
+    assert metadata["glideback"]["controller"] == "false" and metadata["glideback"]["table"] == "runs_without_controller"
+    assert code in (0, 1) and "0 interventions" in printed
+    assert main(["fly", str(off.source), "--run", "1", "--without-controller"]) == 2
+    err = capsys.readouterr().err
+    assert "--without-controller" in err and "[controller] enabled = false" in err
+    assert not (tmp_path / "runs" / "twin-off-fly").exists()
 
 
 def test_fly_command_writes_mcap_and_rerun_that_read_back(make, tmp_path, monkeypatch, capsys):

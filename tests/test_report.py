@@ -193,3 +193,11 @@ def test_the_paired_comparison_is_counted_per_run_and_drawn(tmp_path):
     assert every["without_controller"]["ci95"][0] == 0.0 and every["ci95"][1] == 1.0
     report.plot_with_and_without(tmp_path / "both.png", every)
     assert (tmp_path / "both.png").stat().st_size > 0
+
+
+def test_reasons_are_counted_by_kind_without_their_figures():
+    reasons = {"stall: V = 149.9 kt below 150 kt": 3, "sink rate, x": 2, "stall: V = 148.0 kt below 150 kt": 2,
+               "left the flight domain: |y| = 6002 ft above 6000 ft": 1, "structural contact: nose tip": 1}
+    assert report.reason_kinds(reasons) == {"stall: V": 5, "sink rate, x": 2, "left the flight domain: |y|": 1,
+                                            "structural contact: nose tip": 1}
+    assert next(iter(report.reason_kinds(reasons))) == "stall: V"  # most first
