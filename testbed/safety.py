@@ -75,7 +75,7 @@ import numba as nb
 import numpy as np
 
 from testbed.envelope import pseudo_controls
-from testbed.pointmass import alpha_for_lift, held_controls, lift_drag_gravity, rk4_held, rk4_scalars, rk4_step
+from testbed.pointmass import alpha_for_lift, held_controls, lift_drag_gravity, midpoint_scalars, rk4_held, rk4_step
 from testbed.queries import flare_margin, lookup, lookup_args, slow_plan, slow_value, stretch
 from testbed.rlv_systems import FastRLV, SlowRLV, _bank_best, _fast_optimal_control, _slow_optimal_control, candidate_alphas
 from testbed.stretch import to_physical
@@ -457,28 +457,41 @@ def predict(pm, state, alpha, alpha_rate, bank, bank_rate, alpha_cmd, bank_cmd, 
     damped), without the command about to be decided.
 
     loop: the Vehicle's attitude_loop (rlv.xml's inner loop: each angle accelerates at
-    k (command - angle) - c rate, clipped to +-limit rad/s^2). RK4 steps of at most
-    PREDICTION_STEP_S, each flown at the attitude of its middle; the loop is integrated in
-    two half steps (semi-implicit Euler) per step."""
+    k (command - angle) - c rate, clipped to +-limit rad/s^2). Midpoint steps of the point
+    mass (pointmass.midpoint_scalars) of at most PREDICTION_STEP_S, each flown at the
+    attitude of its middle; the loop is integrated in two half steps (semi-implicit Euler)
+    per step. That attitude is the error's source: RK4 steps (until stop 34) gave the
+    same 0.6 s prediction within 0.08 deg of gamma of a fine reference, as these do, in
+    twice the derivatives (benchmarks/prediction_accuracy.py)."""
     n = max(1, int(math.ceil(lead_s / PREDICTION_STEP_S - 1e-9)))
     dt = lead_s / n
     h, x, y, V, gamma, psi = state[0], state[1], state[2], state[3], state[4], state[5]
     for _ in range(n):
-        alpha_mid, bank_mid = alpha, bank
-        for half in range(2):
-            accel = min(max(loop[0] * (alpha_cmd - alpha) - loop[1] * alpha_rate, -loop[2]), loop[2])
-            alpha_rate += accel * 0.5 * dt
-            alpha += alpha_rate * 0.5 * dt
-            accel = min(max(loop[3] * (bank_cmd - bank) - loop[4] * bank_rate, -loop[5]), loop[5])
-            bank_rate += accel * 0.5 * dt
-            bank += bank_rate * 0.5 * dt
-            if half == 0:
-                alpha_mid, bank_mid = alpha, bank
-        h, x, y, V, gamma, psi = rk4_scalars(pm, held_controls(pm, alpha_mid, bank_mid), h, x, y, V, gamma, psi, wx,
-                                             wy, dt)
+        alpha, alpha_rate, bank, bank_rate, alpha_mid, bank_mid = attitude_step(
+            alpha, alpha_rate, bank, bank_rate, alpha_cmd, bank_cmd, loop, dt)
+        h, x, y, V, gamma, psi = midpoint_scalars(pm, held_controls(pm, alpha_mid, bank_mid), h, x, y, V, gamma, psi,
+                                                  wx, wy, dt)
     out = np.empty(6)
     out[0], out[1], out[2], out[3], out[4], out[5] = h, x, y, V, gamma, psi
     return out
+
+
+@nb.njit(cache=True)
+def attitude_step(alpha, alpha_rate, bank, bank_rate, alpha_cmd, bank_cmd, loop, dt):
+    """One step of dt (s) of the attitude loop (predict's `loop`) toward the commands, in
+    two semi-implicit Euler half steps: (alpha, alpha rate, bank, bank rate) at its end
+    and (alpha, bank) at its middle, the attitude a prediction step flies (rad, rad/s)."""
+    alpha_mid, bank_mid = alpha, bank
+    for half in range(2):
+        accel = min(max(loop[0] * (alpha_cmd - alpha) - loop[1] * alpha_rate, -loop[2]), loop[2])
+        alpha_rate += accel * 0.5 * dt
+        alpha += alpha_rate * 0.5 * dt
+        accel = min(max(loop[3] * (bank_cmd - bank) - loop[4] * bank_rate, -loop[5]), loop[5])
+        bank_rate += accel * 0.5 * dt
+        bank += bank_rate * 0.5 * dt
+        if half == 0:
+            alpha_mid, bank_mid = alpha, bank
+    return alpha, alpha_rate, bank, bank_rate, alpha_mid, bank_mid
 
 
 class SafetyController:

@@ -391,9 +391,31 @@ def test_a_campaign_compared_without_the_controller_flies_every_run_twice(compar
         run_campaign(path, resumed, workers=1, **QUIET)
     second = run_campaign(path, resumed, workers=2, resume=True, report=False, **QUIET)
     assert (second.flown, second.stored, second.interrupted) == (2 * COMPARED_RUNS - 5, 2 * COMPARED_RUNS, False)
+    # the resumed part's recording: the 7 flights flown then, under their names
+    later = {chunk.entity_path.split("/")[2] for chunk in RrdReader(resumed / "campaign-2.rrd").stream()
+             if chunk.entity_path.startswith("/runs/")}
+    assert later == {"2-without-controller"} | {f"{k}{tail}" for k in range(3, COMPARED_RUNS)
+                                                 for tail in ("", "-without-controller")}
     assert _table_rows(resumed, TABLE) == on and _table_rows(resumed, WITHOUT_CONTROLLER) == off
     assert sorted(p.name for p in (resumed / "runs-without-controller").iterdir()) == sorted(
         f"run-{k}.mcap" for k in range(COMPARED_RUNS))
+
+
+def test_a_compared_campaign_on_dask_gives_the_serial_rows_of_both_tables(compared, cache):
+    """The Dask path carries the flights without the controller too (a Task sent as a
+    tuple): both tables equal the serial campaign's, the logs in both folders."""
+    from distributed import LocalCluster
+
+    from testbed.store import RUNS as TABLE
+    from testbed.store import WITHOUT_CONTROLLER
+    path, serial, on, off = compared[:4]
+    out = serial.parent / "compared-dask"
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        result = run_campaign(path, out, scheduler=cluster.scheduler_address, report=False, **QUIET)
+    assert (result.stored, result.interrupted) == (2 * COMPARED_RUNS, False)
+    assert _table_rows(out, TABLE) == on and _table_rows(out, WITHOUT_CONTROLLER) == off
+    for folder in ("runs", "runs-without-controller"):
+        assert len(list((out / folder).glob("run-*.mcap"))) == COMPARED_RUNS
 
 
 def test_a_worker_killed_flying_without_the_controller_costs_that_flight_one_attempt(compared, cache, monkeypatch):

@@ -555,12 +555,12 @@ def test_the_controller_refuses_a_state_without_six_values(setup):
         controller.decide(0.0, 1000.0, 0.1, 0.0)
 
 
-def test_the_prediction_on_scalars_is_its_scheme_flown_by_rk4_step():
-    """safety.predict runs its RK4 steps on scalars (pointmass.rk4_scalars, the held
-    controls located once a step); its scheme written out in Python with rk4_step (each
-    step at the attitude of its middle, from two semi-implicit Euler half steps of the inner
-    loop) must give the same state to the bit."""
-    from testbed.pointmass import make_params, rk4_step
+def test_the_prediction_on_scalars_is_its_scheme_written_out():
+    """safety.predict runs its midpoint steps on scalars (pointmass.midpoint_scalars, the
+    held controls located once a step); its scheme written out in Python with the point
+    mass's rhs (each step at the attitude of its middle, from two semi-implicit Euler half
+    steps of the inner loop) must give the same state to the bit."""
+    from testbed.pointmass import make_params, rhs
     from testbed.safety import PREDICTION_STEP_S
     from testbed.vehicle import load_vehicle
 
@@ -587,7 +587,9 @@ def test_the_prediction_on_scalars_is_its_scheme_flown_by_rk4_step():
                     b += b_rate * 0.5 * dt
                     if half == 0:
                         a_mid, b_mid = a, b
-                state = rk4_step(pm, state, a_mid, b_mid, wx, wy, dt)
+                k1 = rhs(pm, state, a_mid, b_mid, wx, wy)
+                k2 = rhs(pm, state + 0.5 * dt * k1, a_mid, b_mid, wx, wy)
+                state = state + dt * k2
             np.testing.assert_array_equal(got, state)
 
 
@@ -741,3 +743,25 @@ def test_direct_is_the_compiled_function_of_exactly_those_types_or_the_dispatche
     typed = nb.njit("float64(float64)")(lambda x: 2.0 * x)
     assert typed(3) == 6.0  # an int converted to the float64 overload
     assert _direct(typed, (3,)) is typed
+
+
+def test_the_midpoint_prediction_is_as_accurate_as_the_rk4_one():
+    """benchmarks/prediction_accuracy.py's check on 300 states: 0.6 s ahead, the midpoint
+    steps (stop 34) and the RK4 steps before them lie as far from a 0.0005 s reference,
+    under 0.1 deg of gamma and psi and 0.3 ft/s of airspeed: the held attitude of each step,
+    not the point mass's integrator, is the error."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from prediction_accuracy import draws, errors
+
+    from testbed.pointmass import make_params
+    from testbed.vehicle import load_vehicle
+
+    vehicle = load_vehicle()
+    e = errors(make_params(vehicle), np.array(vehicle.attitude_loop, dtype=float), *draws(300, seed=5))
+    mid, rk4 = e["midpoint"].max(axis=0), e["rk4_baseline"].max(axis=0)
+    assert np.all(mid <= 1.02 * rk4 + 1e-9), (mid, rk4)
+    assert e["between"][:, 4].max() < 1e-5  # rad: the two predictions, far closer than either to the reference
+    assert math.degrees(mid[4]) < 0.1 and math.degrees(mid[5]) < 0.1 and mid[3] < 0.3, mid
