@@ -34,7 +34,7 @@ from testbed.envelope import cache_dir
 from testbed.store import FILENAME, LOG_FOLDERS, TABLES, Store
 
 ROOT = Path(__file__).resolve().parent.parent
-_STORED = re.compile(r"\] (\d+)/\d+ runs")
+_STORED = re.compile(r"\] (\d+)/\d+ (?:runs|flights)")
 
 
 def _status(pid):

@@ -79,7 +79,7 @@ from typing import NamedTuple
 
 from testbed import scenario as scenario_mod
 from testbed.errors import InputError
-from testbed.store import FILENAME, RUNS, TABLES, WITHOUT_CONTROLLER, Store, run_name
+from testbed.store import FILENAME, RUNS, TABLES, WITHOUT_CONTROLLER, Store, run_name, tables_of
 from testbed.units import FPS_PER_KT
 
 ENVELOPE_FILE = "envelope.npz"
@@ -105,12 +105,6 @@ class Task(NamedTuple):
 
     def __str__(self):
         return f"run {self.run_index}" + (" without the controller" if self.table == WITHOUT_CONTROLLER else "")
-
-
-def tables_of(scn):
-    """The store tables a scenario's campaign fills: RUNS, and WITHOUT_CONTROLLER with
-    [controller] compare_without."""
-    return (RUNS, WITHOUT_CONTROLLER) if scn.raw["controller"]["compare_without"] else (RUNS,)
 
 
 def code_version():
@@ -163,7 +157,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
     scenario_mod.check_initial_box(scn)  # before the envelope, which may take minutes
     text, sha = scn.text, scn.sha256  # the text load parsed, not a second read of a file that may change
     out_dir = Path(out_dir) if out_dir is not None else Path("runs") / scn.name
-    previous = _check_out_dir(out_dir, scenario_path, sha, resume, len(tables_of(scn)))
+    previous = _check_out_dir(out_dir, scenario_path, sha, resume, len(tables_of(scn.raw)))
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: expected at least 1")
     security = dask_security(scheduler, scn) if scheduler is not None else None
@@ -214,7 +208,7 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
         raise
 
     with store:
-        runs, tables = scn.raw["campaign"]["runs"], tables_of(scn)
+        runs, tables = scn.raw["campaign"]["runs"], tables_of(scn.raw)
         total = runs * len(tables)
         done = {table: store.done(table) for table in tables}
         # run K's flights side by side, so that a campaign stopped part way holds pairs
@@ -222,10 +216,11 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
         todo = missing if max_runs is None else missing[:max_runs]
         stored_before = sum(map(len, done.values()))
         landed = {table: sum(1 for r in store.rows(table) if r["landed"]) for table in tables}
-        compared = f" ({runs} each with the controller and without it)" if len(tables) > 1 else ""
-        progress(f"campaign {scn.name!r}: {total} runs{compared}, {stored_before} stored, flying {len(todo)} "
+        unit = "flights" if len(tables) > 1 else "runs"  # with compare_without a run is two flights
+        compared = f" ({runs} runs, each with the controller and without it)" if len(tables) > 1 else ""
+        progress(f"campaign {scn.name!r}: {total} {unit}{compared}, {stored_before} stored, flying {len(todo)} "
                  f"into {out_dir}")
-        bar = _Progress(total, stored_before, landed, progress)
+        bar = _Progress(total, stored_before, landed, progress, unit)
         local = scheduler is None and local_workers > 1 and len(todo) > 1
         pool, rerun_log, stop_signal, lost = None, None, 0, ""
         try:
@@ -257,13 +252,13 @@ def run_campaign(scenario_path, out_dir=None, workers=None, scheduler=None, resu
             stop_signal = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
             if rerun_log is not None:
                 rerun_log.close(error=exc)
-            progress(f"interrupted by {signal.Signals(stop_signal).name}: {bar.stored} of {total} runs stored in "
+            progress(f"interrupted by {signal.Signals(stop_signal).name}: {bar.stored} of {total} {unit} stored in "
                      f"{store.path}; `glideback campaign {scenario_path} --out {out_dir} --resume` flies the rest")
         except ClusterLost as exc:
             lost = str(exc)
             if rerun_log is not None:
                 rerun_log.close(error=exc)
-            progress(f"stopped: {lost}: {bar.stored} of {total} runs stored in {store.path}; start workers, then "
+            progress(f"stopped: {lost}: {bar.stored} of {total} {unit} stored in {store.path}; start workers, then "
                      f"`glideback campaign {scenario_path} --out {out_dir} --scheduler {scheduler} --resume` flies "
                      "the rest")
         except BaseException as exc:
@@ -698,7 +693,7 @@ def _dead_runs(processes, tracks, reaped=()):
     runs = {}
     for pid, code in own.items():
         track = Path(tracks, str(pid))
-        text = track.read_text().split() if track.is_file() else ""
+        text = track.read_text().split() if track.is_file() else []
         if text:  # "K TABLE", written by _worker_fly
             runs[Task(int(text[0]), text[1])] = f"pid {pid} {_exit_name(code)}"
     return runs
@@ -742,16 +737,16 @@ def _lost_row(scn, env, k, story):
 def _test_kill_armed(task, out_dir, spec):
     """Test hook, inert unless `spec` ($GLIDEBACK_TEST_KILL_RUN in the campaign's or the
     Dask worker's environment) is set: "K" kills (SIGKILL) the worker flying run K on its
-    first attempt, "K:always" on every attempt, "K:without" the one flying run K without
-    the controller ([controller] compare_without), on its first attempt; each kill appends
+    first attempt, "K:always" on every attempt, "K:without" and "K:without:always" the one
+    flying run K without the controller ([controller] compare_without); each kill appends
     the worker's pid to OUT/.test-kills-K (.test-kills-K-without-controller), so a retry
     knows it is one. -> True when this attempt dies: 10 ms into the flight, or at its end."""
     if not spec:
         return False
     run, _, mode = spec.partition(":")
-    table = WITHOUT_CONTROLLER if mode == "without" else RUNS
+    table = WITHOUT_CONTROLLER if mode.startswith("without") else RUNS
     marker = Path(out_dir, f".test-kills-{run_name(task.run_index, table)}")
-    if task.table != table or int(run) != task.run_index or (mode != "always" and marker.exists()):
+    if task.table != table or int(run) != task.run_index or (not mode.endswith("always") and marker.exists()):
         return False
     with marker.open("a") as f:
         f.write(f"{os.getpid()}\n")
@@ -979,9 +974,10 @@ class _Progress:
 
     WIDTH = 20
 
-    def __init__(self, total, stored, landed, out):
-        """landed: {table: runs landed already stored}, for each table the campaign fills."""
-        self.total, self.stored, self.landed, self.out = total, stored, dict(landed), out
+    def __init__(self, total, stored, landed, out, unit="runs"):
+        """landed: {table: runs landed already stored}, for each table the campaign fills;
+        unit: what total counts ("flights" with [controller] compare_without)."""
+        self.total, self.stored, self.landed, self.out, self.unit = total, stored, dict(landed), out, unit
         self.flown, self.started = 0, time.monotonic()
 
     def update(self, task, row):
@@ -993,7 +989,7 @@ class _Progress:
         fill = round(self.WIDTH * self.stored / self.total)
         landed = f"{self.landed[RUNS]} landed" + (f", {self.landed[WITHOUT_CONTROLLER]} without the controller"
                                                   if WITHOUT_CONTROLLER in self.landed else "")
-        self.out(f"[{'#' * fill}{'.' * (self.WIDTH - fill)}] {self.stored}/{self.total} runs, "
+        self.out(f"[{'#' * fill}{'.' * (self.WIDTH - fill)}] {self.stored}/{self.total} {self.unit}, "
                  f"{landed}, ETA {_clock(eta)} | {_describe(row, task)}")
 
 

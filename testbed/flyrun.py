@@ -422,11 +422,11 @@ def fly_command(args):
     runs = scn.raw["campaign"]["runs"]
     if not 0 <= args.run_index < runs:
         raise InputError(f"{scn.source}: --run {args.run_index}: the scenario has runs 0 to {runs - 1} ([campaign] runs = {runs})")
-    problem = envelope_module.Problem.from_scenario(scn)
-    env, env_path, _loaded = envelope_module.compute_or_load(problem, envelope_module.cache_dir(), progress=lambda m: print(m, flush=True))
     if args.without_controller and not scn.raw["controller"]["enabled"]:
         raise InputError(f"{scn.source}: --without-controller: the scenario's controller is off already "
                          "([controller] enabled = false); fly it without the flag")
+    problem = envelope_module.Problem.from_scenario(scn)
+    env, env_path, _loaded = envelope_module.compute_or_load(problem, envelope_module.cache_dir(), progress=lambda m: print(m, flush=True))
     table = WITHOUT_CONTROLLER if args.without_controller else RUNS
     out = Path(args.out) if args.out else default_out(scn.name, args.run_index, table)
     # fly_run makes `out` when it opens the log, after every input check: a bad input leaves no folder

@@ -246,9 +246,10 @@ def rk4_scalars(p, held, h, x, y, V, gamma, psi, wx, wy, dt):
 def midpoint_scalars(p, held, h, x, y, V, gamma, psi, wx, wy, dt):
     """One explicit midpoint (second-order Runge-Kutta) step of dt seconds, as rk4_scalars:
     two evaluations of the derivatives where RK4 takes four. For the controller's lead
-    prediction (testbed.safety.predict), whose held attitude per step is itself a
-    second-order approximation of the attitude loop: there RK4's extra stages buy
-    nothing (0.6 s ahead, both 0.081 deg of gamma from a fine reference at 0.05 s steps)."""
+    prediction (testbed.safety.predict), whose attitude held over each step is a
+    first-order approximation of the attitude loop's motion: there RK4's extra stages
+    buy nothing (0.6 s ahead in 0.05 s steps, both 0.079 deg of gamma from a reference
+    flown in 0.0005 s steps, benchmarks/prediction_accuracy.py)."""
     half = 0.5 * dt
     a1, b1, c1, d1, e1, f1 = derivatives_held(p, held, h, V, gamma, psi, wx, wy)
     a2, b2, c2, d2, e2, f2 = derivatives_held(p, held, h + half * a1, V + half * d1, gamma + half * e1,

@@ -35,7 +35,7 @@ from testbed import scenario as scenario_mod
 from testbed.envelope import load, unconverged
 from testbed.errors import InputError
 from testbed.slow_slices import slow_margins
-from testbed.store import FILENAME, WITHOUT_CONTROLLER, Store
+from testbed.store import FILENAME, WITHOUT_CONTROLLER, Store, tables_of
 from testbed.units import FPS_PER_KT
 
 GROUPS = ("inside", "boundary", "outside")
@@ -233,7 +233,9 @@ def _markdown_compared(s):
                      f"{p['landed_only_with_controller']} | {p['landed_only_without_controller']} | "
                      f"{p['mcnemar_exact_p']:.3g} |")
     everything = w["all"]
-    lines += ["", "Without the controller (all runs):", "",
+    lines += ["", "Landed with and without: each side's runs, with their Wilson intervals; pairs, only with, only "
+              "without and McNemar's p: the runs flown both ways, pairs with an error row left out.",
+              "", "Without the controller (all runs):", "",
               "- by outcome: " + ", ".join(f"{o.replace('_', ' ')} {n}" for o, n in everything["outcomes"].items()),
               f"- of its {everything['touchdowns']} touchdowns, the share missing each limit: "
               + ", ".join(f"{c} {_pct(everything['violation_rates'][c])}" for c in CONSTRAINTS),
@@ -273,7 +275,7 @@ def write_report(out_dir, csv=False, progress=print, envelope=None):
     out_dir = Path(out_dir)
     with Store.open(out_dir / FILENAME) as store:
         rows, campaign = store.rows(), store.campaign()
-        compared = _raw(campaign)["controller"]["compare_without"]
+        compared = WITHOUT_CONTROLLER in tables_of(_raw(campaign))
         without = store.rows(WITHOUT_CONTROLLER) if compared else None
         if csv:
             progress(f"wrote {store.export_csv(out_dir / 'results.csv')}")

@@ -445,7 +445,7 @@ def _direct(kernel, args):
 
 
 LOOK_AHEAD_STEP_S = 0.5  # RK4 step of the nominal look-ahead (s)
-PREDICTION_STEP_S = 0.05  # RK4 step of the lead's prediction (s): the loop's 3 rad/s poles well resolved
+PREDICTION_STEP_S = 0.05  # midpoint step of the lead's prediction (s): the loop's 3 rad/s poles well resolved
 
 
 @nb.njit(cache=True)

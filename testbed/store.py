@@ -44,6 +44,13 @@ TABLES = (RUNS, WITHOUT_CONTROLLER)
 LOG_FOLDERS = {RUNS: "runs", WITHOUT_CONTROLLER: "runs-without-controller"}
 
 
+def tables_of(raw):
+    """The tables a campaign of the scenario values `raw` (Scenario.raw, or validated
+    from a store's scenario text) fills: RUNS, and WITHOUT_CONTROLLER with [controller]
+    compare_without."""
+    return (RUNS, WITHOUT_CONTROLLER) if raw["controller"]["compare_without"] else (RUNS,)
+
+
 def run_name(run_index, table=RUNS):
     """A run's name in logs and messages: "K", or "K-without-controller" for the run
     flown again with the controller off."""

@@ -353,9 +353,10 @@ def test_a_campaign_compared_without_the_controller_flies_every_run_twice(compar
         assert (b["interventions"], b["intervention_s"]) == (0, 0.0)
     assert sum(r["interventions"] for r in on) > 0  # the controller flew in some of them: two different flights
     start = next(line for line in lines if line.startswith("campaign "))
-    assert f"{2 * COMPARED_RUNS} runs ({COMPARED_RUNS} each with the controller and without it)" in start
+    assert f"{2 * COMPARED_RUNS} flights ({COMPARED_RUNS} runs, each with the controller and without it)" in start
     bar = [line for line in lines if line.startswith("[")]
     assert len(bar) == 2 * COMPARED_RUNS and f"{sum(r['landed'] for r in off)} without the controller" in bar[-1]
+    assert bar[-1].startswith(f"[{'#' * 20}] {2 * COMPARED_RUNS}/{2 * COMPARED_RUNS} flights, ")
     assert sum("without the controller (" in line for line in bar) == COMPARED_RUNS  # the off flights named so
     for folder in ("runs", "runs-without-controller"):
         assert sorted(p.name for p in (out / folder).iterdir()) == sorted(f"run-{k}.mcap" for k in range(COMPARED_RUNS))
@@ -418,21 +419,36 @@ def test_a_compared_campaign_on_dask_gives_the_serial_rows_of_both_tables(compar
         assert len(list((out / folder).glob("run-*.mcap"))) == COMPARED_RUNS
 
 
-def test_a_worker_killed_flying_without_the_controller_costs_that_flight_one_attempt(compared, cache, monkeypatch):
+@pytest.mark.parametrize("mode", ["without", "without:always"])
+def test_a_worker_killed_flying_without_the_controller_costs_that_flight_one_attempt(compared, cache, monkeypatch,
+                                                                                      mode):
     """SIGKILL to the worker flying run 2 without the controller: that flight (not run 2
-    with it) is blamed, flown again, and stored in its table as the serial campaign flew it."""
+    with it) is blamed and flown again; killed once, it is stored in its table as the
+    serial campaign flew it; killed on both attempts, it is that table's error row (the
+    hint in its traceback flies it alone without the controller), the rest unchanged."""
     from testbed.store import RUNS as TABLE
     from testbed.store import WITHOUT_CONTROLLER
     path, serial, on, off = compared[:4]
-    out = serial.parent / "compared-killed"
-    monkeypatch.setenv(TEST_KILL_ENV, "2:without")
+    out = serial.parent / f"compared-killed-{mode.replace(':', '-')}"
+    monkeypatch.setenv(TEST_KILL_ENV, f"2:{mode}")
     lines = []
     result = run_campaign(path, out, workers=2, report=False, progress=lines.append)
     assert (result.stored, result.interrupted) == (2 * COMPARED_RUNS, False)
-    assert len((out / ".test-kills-2-without-controller").read_text().split()) == 1 and not _kills(out, 2)
+    kills = (out / ".test-kills-2-without-controller").read_text().split()
+    assert len(set(kills)) == (2 if mode.endswith("always") else 1) and not _kills(out, 2)
     died = [line for line in lines if "worker process died" in line]
     assert died and died[0].startswith("a worker process died (run 2 without the controller: pid "), died
-    assert _table_rows(out, TABLE) == on and _table_rows(out, WITHOUT_CONTROLLER) == off
+    assert _table_rows(out, TABLE) == on
+    got = _table_rows(out, WITHOUT_CONTROLLER)
+    if not mode.endswith("always"):
+        assert got == off
+        return
+    assert got[:2] + got[3:] == off[:2] + off[3:]
+    lost = got[2]
+    assert (lost["outcome"], lost["reason"], lost["landed"], lost["interventions"]) == ("error", WORKER_LOST, 0, 0)
+    assert {c: lost[c] for c in START_COLUMNS} == {c: off[2][c] for c in START_COLUMNS}
+    assert "run 2 without the controller was never finished" in lost["traceback"]
+    assert "glideback fly SCENARIO --run 2 --without-controller" in lost["traceback"]
 
 
 def _start_interrupting(path, out, workers, group=False):

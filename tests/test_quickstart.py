@@ -121,7 +121,9 @@ def test_the_same_starts_without_the_controller_land_less_often(quickstart_rows,
     if wind == "sampled":  # the main job's own report of it: the paired counts and McNemar's test
         paired = quickstart_rows["summary"]["paired"]["all"]
         assert quickstart_rows["summary"]["without_controller"]["landed"] == landed["off"]
-        assert paired["pairs"] == 24 and paired["landed_only_without_controller"] <= landed["off"]
+        both = list(zip(on, off))
+        assert (paired["pairs"], paired["landed_only_with_controller"], paired["landed_only_without_controller"]) == (
+            24, sum(a["landed"] and not b["landed"] for a, b in both), sum(b["landed"] and not a["landed"] for a, b in both))
         assert paired["mcnemar_exact_p"] < 0.01, paired
 
 

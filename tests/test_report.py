@@ -201,3 +201,20 @@ def test_reasons_are_counted_by_kind_without_their_figures():
     assert report.reason_kinds(reasons) == {"stall: V": 5, "sink rate, x": 2, "left the flight domain: |y|": 1,
                                             "structural contact: nose tip": 1}
     assert next(iter(report.reason_kinds(reasons))) == "stall: V"  # most first
+
+
+def test_a_pair_with_an_error_row_is_left_out_of_the_paired_counts():
+    """A flight that errs (the simulation or its worker failed) gives no verdict: its pair
+    is counted apart, not as a landing only with (or only without) the controller."""
+    campaign = dict(name="synthetic", seed=3, runs=4, code_version="x", scenario_path="s.toml",
+                    scenario_text=SCENARIO.replace("runs = 8", "runs = 4")
+                    + "[controller]\nenabled = true\ncompare_without = true\n")
+    on = [_row(k, "inside", 0.1, "landed") for k in range(4)]
+    off = [_row(0, "inside", 0.1, "error"), _row(1, "inside", 0.1, "failure"), _row(2, "inside", 0.1, "failure"),
+           _row(3, "inside", 0.1, "landed")]
+    summary = report.summarize(on, campaign, off)
+    paired = summary["paired"]["all"]
+    assert (paired["pairs"], paired["error_pairs_left_out"], paired["landed_only_with_controller"],
+            paired["both_landed"]) == (3, 1, 2, 1)
+    assert summary["without_controller"]["all"]["outcomes"]["error"] == 1  # still counted in its own side's figures
+    assert "- 1 pairs with an error row (either flight) are left out of the paired counts" in report.markdown(summary)

@@ -745,15 +745,14 @@ def test_direct_is_the_compiled_function_of_exactly_those_types_or_the_dispatche
     assert _direct(typed, (3,)) is typed
 
 
-def test_the_midpoint_prediction_is_as_accurate_as_the_rk4_one():
+def test_the_midpoint_prediction_is_as_accurate_as_the_rk4_one(monkeypatch):
     """benchmarks/prediction_accuracy.py's check on 300 states: 0.6 s ahead, the midpoint
     steps (stop 34) and the RK4 steps before them lie as far from a 0.0005 s reference,
     under 0.1 deg of gamma and psi and 0.3 ft/s of airspeed: the held attitude of each step,
     not the point mass's integrator, is the error."""
-    import sys
     from pathlib import Path
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))
     from prediction_accuracy import draws, errors
 
     from testbed.pointmass import make_params
