@@ -530,7 +530,6 @@ def _die(signum):
 
 
 def _worker_fly(task):
-    task = Task(*task)
     w = _WORKER
     if w.get("stop"):  # before the track names the task: the pool is going down, it is not to blame
         _die(w["stop"])
@@ -576,7 +575,7 @@ class _Pool:
 
     def _fill(self):
         while self.queue and len(self.pending) < IN_FLIGHT_PER_WORKER * self.workers:
-            future = self.pool.submit(_worker_fly, tuple(self.queue[-1]))
+            future = self.pool.submit(_worker_fly, self.queue[-1])
             self.pending[future] = self.queue.pop()
 
     def fly(self, finished):
@@ -767,11 +766,11 @@ _DASK_RUN_LOCK = threading.Lock()
 
 
 def _dask_fly(scn, env_bytes, env_sha, out_dir, task):
-    """A Dask task: a run (a Task as a tuple) with the envelope whose file bytes were scattered to the worker
+    """A Dask task: a run (a Task) with the envelope whose file bytes were scattered to the worker
     (loaded once per worker process, checked against its SHA-256), one run at a time per
     process (_DASK_RUN_LOCK)."""
     with _DASK_RUN_LOCK:
-        return _dask_fly_locked(scn, env_bytes, env_sha, out_dir, Task(*task))
+        return _dask_fly_locked(scn, env_bytes, env_sha, out_dir, task)
 
 
 def _dask_fly_locked(scn, env_bytes, env_sha, out_dir, task):
@@ -830,7 +829,7 @@ def _fly_dask(address, security, scn, env, env_path, out_dir, todo, finished, pr
         runs, losses = {}, {}
 
         def submit(task):
-            future = client.submit(_dask_fly, scn, env_future, sha, target, tuple(task), pure=False)
+            future = client.submit(_dask_fly, scn, env_future, sha, target, task, pure=False)
             runs[future] = task
             return future
 

@@ -208,6 +208,7 @@ def fly_run(scenario, run_index, out_dir, envelope, envelope_path=None, log_mcap
     worst = scenario.raw["wind_sampling"]["mode"] == "worst-case"
     filtering = bool(scenario.raw["controller"]["enabled"]) and table != WITHOUT_CONTROLLER
     controller = _controller(s) if (filtering or worst) else None
+    guard = controller if filtering else None  # the one that filters the nominal command
     turb = TURBULENCE[scenario.raw["wind_sampling"]["turbulence"]]
     if turb is not None:
         turb = (turb[0], turb[1], int(rngs["turbulence"].integers(1, 2**31 - 1)))
@@ -226,12 +227,11 @@ def fly_run(scenario, run_index, out_dir, envelope, envelope_path=None, log_mcap
         mcap_path.parent.mkdir(parents=True, exist_ok=True)
         with McapRunWriter(mcap_path, record, every=scenario.raw["logging"]["every_steps"],
                            part_tag=log_part_tag) as writer:
-            end = _loop(s, sim, record, guidance, controller if filtering else None, wind, worst, writer, wall0,
-                        controller)
+            end = _loop(s, sim, record, guidance, guard, wind, worst, writer, wall0, controller)
     else:
-        end = _loop(s, sim, record, guidance, controller if filtering else None, wind, worst, None, wall0, controller)
+        end = _loop(s, sim, record, guidance, guard, wind, worst, None, wall0, controller)
     data = record.finish()
-    row = _row(s, run_index, state0, margin0, group, data, sim, controller if filtering else None, end, wall0)
+    row = _row(s, run_index, state0, margin0, group, data, sim, guard, end, wall0)
     return (row, data) if log_rerun_record else row
 
 

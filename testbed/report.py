@@ -275,7 +275,8 @@ def write_report(out_dir, csv=False, progress=print, envelope=None):
     out_dir = Path(out_dir)
     with Store.open(out_dir / FILENAME) as store:
         rows, campaign = store.rows(), store.campaign()
-        compared = WITHOUT_CONTROLLER in tables_of(_raw(campaign))
+        raw = _raw(campaign)
+        compared = WITHOUT_CONTROLLER in tables_of(raw)
         without = store.rows(WITHOUT_CONTROLLER) if compared else None
         if csv:
             progress(f"wrote {store.export_csv(out_dir / 'results.csv')}")
@@ -296,7 +297,6 @@ def write_report(out_dir, csv=False, progress=print, envelope=None):
     _write_text(out_dir / "summary.md", markdown(summary))
     plots = out_dir / "plots"
     plots.mkdir(exist_ok=True)
-    raw = _raw(campaign)
     for name, plot in PLOTS.items():
         plot(plots / f"{name}.png", rows, raw, out_dir, envelope)
     if without is not None:

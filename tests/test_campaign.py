@@ -600,7 +600,7 @@ def test_the_campaign_links_its_envelope_and_workers_trust_only_that_file(setup,
 def _fly_in_a_worker(scn, env_path, out, tracks, k):
     """What a pool worker does with run k (a spawned process's target)."""
     campaign._init_worker(scn, env_path, out, None, None, campaign._code_origins(), tracks)
-    campaign._worker_fly((k, "runs"))
+    campaign._worker_fly(campaign.Task(k))
 
 
 def test_a_worker_stopped_by_sigterm_in_a_run_finalises_its_log(setup, cache, tmp_path):
@@ -892,7 +892,7 @@ def test_a_worker_whose_run_raised_is_not_left_flying(tmp_path, monkeypatch):
     monkeypatch.setattr(campaign, "_WORKER", dict(scn=scn, env=None, env_path=None, out_dir=tmp_path,
                                                   track=tmp_path / "track", test_kill=None, flying=False, stop=0))
     with pytest.raises(InputError):
-        campaign._worker_fly((3, "runs"))
+        campaign._worker_fly(campaign.Task(3))
     assert campaign._WORKER["flying"] is False
 
 
